@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from pyelastica_reference import ReferenceSnake, trajectory_states
+from spikingsoft.physics.pyelastica_reference import ReferenceSnake, trajectory_states
 from spikingsoft.physics import RodState, Snake, SnakeConfig, substep
 
 

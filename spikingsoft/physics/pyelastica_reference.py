@@ -1,7 +1,8 @@
 """Reference soft snake built and stepped with PyElastica 1.0.0's own code.
 
-Our batched torch port is tested against this. It is a plain helper module,
-not a test file. Everything is numpy float64.
+Our batched torch port is tested and benchmarked against this. It needs the
+`test` extra (``pip install -e '.[test]'``: pyelastica==1.0.0); nothing else in
+the package imports it. Everything is numpy float64.
 
 The snake is one ``CosseratRod.straight_rod``. It has ``m = segments``
 segments of ``n = nodes`` elements each, so ``N = m*n`` elements and ``N+1``
