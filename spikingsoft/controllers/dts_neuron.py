@@ -1,0 +1,42 @@
+"""The Double Threshold Spiking (DTS) neuron, discrete form (the paper's equation (2) and Algorithm 1).
+
+    u^k = (1 - |o^{k-1}|) (1 - dt/τ) u^{k-1} + (dt/τ) C_q q^k
+    o^k = -1 if u^k > u_p,  +1 if u^k < u_n,  else 0
+    Γ^k = C_t o^k
+
+A spike resets the potential: after a spike the leak term is dropped and u restarts from the weighted input.
+With u_n < 0 < u_p the neuron fires when the input drives u past a threshold ("triggers"); with both thresholds of
+one sign it fires every step until the input itself crosses the nearer threshold ("stops").
+All tensors broadcast (any shape, e.g. (m, B)); pure functions, compile-friendly.
+"""
+
+from __future__ import annotations
+
+from torch import Tensor
+import torch
+
+
+def dts_step(u: Tensor, o: Tensor, q: Tensor, u_n: Tensor, u_p: Tensor, c_q: float, dt_over_tau: float
+             ) -> tuple[Tensor, Tensor]:
+    """One neuron update: (u^{k-1}, o^{k-1}, q^k, thresholds) -> (u^k, o^k). o takes values in {-1, 0, +1}."""
+    u = (1.0 - o.abs()) * (1.0 - dt_over_tau) * u + dt_over_tau * c_q * q
+    o = torch.where(u > u_p, -1.0, torch.where(u < u_n, 1.0, 0.0)).to(u.dtype)
+    return u, o
+
+
+def thresholds(mu: Tensor, sigma: Tensor) -> tuple[Tensor, Tensor]:
+    """(u_n, u_p) = (μ - |σ|, μ + |σ|) from the agent's mean and interval."""
+    return mu - sigma.abs(), mu + sigma.abs()
+
+
+def simulate(q: Tensor, u_n: Tensor, u_p: Tensor, c_q: float, tau: float, dt: float) -> tuple[Tensor, Tensor]:
+    """Run a neuron over an input sequence q (T, ...), thresholds broadcastable to q; returns u, o of q's shape."""
+    u = torch.zeros_like(q[0])
+    o = torch.zeros_like(q[0])
+    us, os_ = [], []
+    for k in range(q.shape[0]):
+        u, o = dts_step(u, o, q[k], u_n[k] if u_n.ndim == q.ndim else u_n, u_p[k] if u_p.ndim == q.ndim else u_p,
+                        c_q, dt / tau)
+        us.append(u)
+        os_.append(o)
+    return torch.stack(us), torch.stack(os_)

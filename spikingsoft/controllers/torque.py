@@ -1,0 +1,44 @@
+"""Vanilla RL: the action is the segment torque itself, Γ_s in [-torque_limit, torque_limit].
+
+The paper's literal range is [-50, 50]; on this soft rod (E = 50) that destroys the snake within half a second,
+so the default limit is C_t = 0.1, the DTS controller's torque budget (DESIGN.md). `torque_limit=50` still runs.
+Nothing is added to the observation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from torch import Tensor
+
+from ..errors import ConfigError
+from .base import Controller, State
+
+
+@dataclass(frozen=True)
+class TorqueController(Controller):
+    torque_limit: float = 0.1
+    """N·m."""
+
+    name = "torque"
+
+    def __post_init__(self) -> None:
+        if not self.torque_limit > 0:
+            raise ConfigError(f"controller.torque_limit={self.torque_limit} is not valid: it must be positive.")
+
+    @property
+    def action_dim(self) -> int:
+        return self.segments
+
+    @property
+    def action_bounds(self) -> tuple[float, float]:
+        return (-self.torque_limit, self.torque_limit)
+
+    def prepare(self, action: Tensor) -> State:
+        return (self.clip(action).T.contiguous(),)
+
+    def torques(self, state: State, prep: State, deformation: Tensor | None) -> tuple[Tensor, State]:
+        return prep[0], state
+
+    def observation(self, state: State) -> Tensor:
+        raise AssertionError("the torque controller adds nothing to the observation")

@@ -1,0 +1,270 @@
+"""The paper's target-reaching task over a batch of snakes, in plain torch (shared by the TorchRL and gymnasium
+environments).
+
+| | |
+|---|---|
+| action | the controller's (B, action_dim), held for one env step = `substeps` physics substeps (2 Hz: 500) |
+| observation | target − node position for every node in x, then in y (2·(m·n+1) values), then the controller's extra (dts: m membrane potentials; 23 values for dts 3x3) |
+| reward | r1 + r2 + r3 + r4 once per env step from the head distance l at its end: r1 = 10 / 5 / 1 for l < 0.25 / 0.5 / 1; r2 = 250 if l < 0.1; r3 = −l²; r4 = −5000 on destruction |
+| terminated | the head touches the target (l < 0.25, checked every substep) or the snake is destroyed |
+| truncated | the time limit (`time_limit` s) is reached |
+| targets | uniform over the disk of radius 8 around (4, 0), drawn from the task's seeded generator |
+
+A snake that touches the target or is destroyed mid-step is frozen for the rest of that step: its state is the
+one at the touch (or its last sound state), and the others carry on untouched.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import NamedTuple
+
+import torch
+from torch import Tensor
+
+from .controllers import Controller
+from .errors import ConfigError
+from .physics import RodState, Snake, SnakeConfig, is_destroyed, substep
+from .physics.compiled import maybe_compiled
+from .physics.stepper import SimParams
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """The target-reaching task (the Hydra `env` group)."""
+
+    time_limit: float = 50.0
+    """Episode length, s (the paper evaluates with 50 s)."""
+    control_hz: float = 2.0
+    """Agent decisions per second; one env step is 1 / (control_hz · dt) substeps."""
+    target_center: tuple[float, float] = (4.0, 0.0)
+    target_radius: float = 8.0
+    """Targets are uniform over the disk of this radius around target_center."""
+    success_radius: float = 0.25
+    """The target's radius: success when the head is closer."""
+    reward_tiers: tuple[tuple[float, float], ...] = ((0.25, 10.0), (0.5, 5.0), (1.0, 1.0))
+    """(distance, r1): the first tier whose distance l is below."""
+    goal_distance: float = 0.1
+    goal_bonus: float = 250.0
+    destruction_penalty: float = -5000.0
+    compile: bool = True
+    """torch.compile the inner substep (20-60 s the first time per dtype)."""
+
+    def __post_init__(self) -> None:
+        for k in ("time_limit", "control_hz", "target_radius", "success_radius"):
+            v = getattr(self, k)
+            if not (isinstance(v, (int, float)) and v > 0):
+                raise ConfigError(f"env.{k}={v!r} is not valid: it must be a positive number.")
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TaskConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ConfigError(f"unknown env setting(s) {unknown}; accepted: {sorted(known)}.")
+
+        def tup(v):
+            return tuple(tup(x) for x in v) if isinstance(v, (list, tuple)) or hasattr(v, "__iter__") and not isinstance(v, str) else v
+
+        return cls(**{k: (tup(v) if not isinstance(v, (str, int, float, bool)) else v) for k, v in d.items()})
+
+
+class LoopState(NamedTuple):
+    """What the inner loop carries from substep to substep (batch last)."""
+
+    rod: RodState
+    ctrl: tuple[Tensor, ...]
+    destroyed: Tensor
+    """(B,) bool."""
+    reached: Tensor
+    """(B,) bool, the head has touched the target."""
+    active: Tensor
+    """(B,) substeps played in this env step before freezing (for the game time)."""
+    silent: Tensor
+    """(B,) (substep, segment) pairs with zero torque in this env step."""
+    torque: Tensor
+    """(m, B) the last substep's torques, N·m."""
+
+
+def control_substep(ls: LoopState, prep: tuple[Tensor, ...], target: Tensor, sim: SimParams, snake: Snake,
+                    controller: Controller, success_radius: float) -> LoopState:
+    """One substep of controller + physics for the batch; frozen snakes (reached or destroyed) stay put."""
+    frozen = ls.destroyed | ls.reached
+    d = snake.deformation(ls.rod.x) if controller.needs_deformation else None
+    gamma, ctrl = controller.torques(ls.ctrl, prep, d)
+    new = substep(ls.rod, sim, gamma)
+    bad = is_destroyed(new, sim) & ~frozen
+    head = new.x[:2, 0]
+    dist2 = (head[0] - target[0]) ** 2 + (head[1] - target[1]) ** 2
+    reach = ~frozen & ~bad & (dist2 < success_radius**2)
+    keep = frozen | bad
+    rod = RodState.where(keep, ls.rod, new)
+    ctrl = tuple(torch.where(keep, a, b) for a, b in zip(ls.ctrl, ctrl))
+    live = (~frozen).to(ls.silent.dtype)
+    return LoopState(
+        rod=rod, ctrl=ctrl, destroyed=ls.destroyed | bad, reached=ls.reached | reach,
+        active=ls.active + live, silent=ls.silent + (gamma == 0).to(live.dtype).sum(0) * live,
+        torque=torch.where(frozen, ls.torque, gamma),
+    )
+
+
+class StepResult(NamedTuple):
+    obs: Tensor
+    """(B, obs_dim)."""
+    reward: Tensor
+    """(B,)."""
+    terminated: Tensor
+    """(B,) bool."""
+    truncated: Tensor
+    """(B,) bool."""
+    info: dict[str, Tensor]
+    """Per-env readouts (B, ...): see `TargetReaching.readouts`."""
+
+
+class TargetReaching:
+    """B snakes, each with its own target, stepped together at the control rate.
+
+    All tensors the task returns are batch first (B, ...); the rod inside is batch last.
+    """
+
+    def __init__(self, snake_cfg: SnakeConfig, controller: Controller, cfg: TaskConfig, num_envs: int,
+                 dtype: torch.dtype = torch.float32, device: str | torch.device = "cpu", seed: int = 0):
+        if not (isinstance(num_envs, int) and num_envs >= 1):
+            raise ConfigError(f"num_envs={num_envs!r} is not valid: it must be a whole number >= 1.")
+        self.cfg, self.controller, self.num_envs = cfg, controller, num_envs
+        self.dtype, self.device = dtype, torch.device(device)
+        self.snake = Snake(snake_cfg, dtype=dtype, device=self.device)
+        dt = snake_cfg.dt
+        self.substeps = round(1.0 / (cfg.control_hz * dt))
+        if self.substeps < 1 or abs(self.substeps * cfg.control_hz * dt - 1.0) > 1e-9:
+            raise ConfigError(
+                f"env.control_hz={cfg.control_hz} is not valid with snake.dt={dt}: one env step must be a whole "
+                "number of substeps."
+            )
+        self.max_steps = round(cfg.time_limit * cfg.control_hz)
+        self.step_seconds = self.substeps * dt
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(seed)
+        self._inner = maybe_compiled(control_substep, enable=cfg.compile)
+        B, m = num_envs, snake_cfg.segments
+        like = torch.zeros((), dtype=dtype, device=self.device)
+        self.rod = self.snake.initial_state(B)
+        self.ctrl = controller.init_state(B, like)
+        self.prep = controller.prepare(torch.zeros(B, controller.action_dim, dtype=dtype, device=self.device))
+        self.target = torch.zeros(2, B, dtype=dtype, device=self.device)
+        self.steps = torch.zeros(B, dtype=torch.long, device=self.device)
+        self.destroyed = torch.zeros(B, dtype=torch.bool, device=self.device)
+        self.reached = torch.zeros(B, dtype=torch.bool, device=self.device)
+        self.game_time = torch.zeros(B, dtype=dtype, device=self.device)
+        self.silence = torch.zeros(B, dtype=dtype, device=self.device)
+        self.torque = torch.zeros(m, B, dtype=dtype, device=self.device)
+        self.reset()
+
+    # --- sizes -------------------------------------------------------------------------------------------------
+    @property
+    def obs_dim(self) -> int:
+        return 2 * self.snake.n_nodes + self.controller.obs_dim
+
+    @property
+    def action_dim(self) -> int:
+        return self.controller.action_dim
+
+    # --- episode control ---------------------------------------------------------------------------------------
+    def sample_targets(self, n: int) -> Tensor:
+        """(2, n) targets uniform over the disk (area-uniform radius)."""
+        u = torch.rand(2, n, generator=self.generator, dtype=self.dtype, device=self.device)
+        r = self.cfg.target_radius * u[0].sqrt()
+        th = 2 * math.pi * u[1]
+        cx, cy = self.cfg.target_center
+        return torch.stack((cx + r * torch.cos(th), cy + r * torch.sin(th)))
+
+    def reset(self, mask: Tensor | None = None, targets: Tensor | None = None) -> Tensor:
+        """Restart the snakes where mask (B,) is True (all if None); the others are untouched. Returns obs.
+
+        targets (2, k) for the k restarted snakes, or drawn from the generator.
+        """
+        B = self.num_envs
+        if mask is None:
+            mask = torch.ones(B, dtype=torch.bool, device=self.device)
+        mask = mask.to(self.device).reshape(B)
+        k = int(mask.sum())
+        if k:
+            fresh_rod = self.snake.initial_state(B)
+            self.rod = RodState.where(mask, fresh_rod, self.rod)
+            like = torch.zeros((), dtype=self.dtype, device=self.device)
+            fresh = self.controller.init_state(B, like)
+            self.ctrl = tuple(torch.where(mask, a, b) for a, b in zip(fresh, self.ctrl))
+            new_t = self.sample_targets(k) if targets is None else targets.to(self.target)
+            self.target = self.target.clone()
+            self.target[:, mask] = new_t
+            for name in ("steps", "game_time", "silence"):
+                setattr(self, name, torch.where(mask, 0, getattr(self, name)))
+            self.destroyed = self.destroyed & ~mask
+            self.reached = self.reached & ~mask
+            self.torque = torch.where(mask, 0.0, self.torque)
+        return self.observation()
+
+    def step(self, action: Tensor) -> StepResult:
+        """Hold `action` (B, action_dim) for one env step of `substeps` substeps."""
+        action = action.to(device=self.device, dtype=self.dtype)
+        if action.shape != (self.num_envs, self.action_dim):
+            raise ValueError(f"action has shape {tuple(action.shape)}, expected {(self.num_envs, self.action_dim)}")
+        if not torch.isfinite(action).all():
+            action = torch.nan_to_num(action, nan=0.0)  # a NaN action must not reach the physics
+        self.prep = prep = self.controller.prepare(action)
+        zero = torch.zeros(self.num_envs, dtype=self.dtype, device=self.device)
+        ls = LoopState(self.rod, self.ctrl, self.destroyed, self.reached, zero, zero, self.torque)
+        sim, snake, ctrl, r = self.snake.params, self.snake, self.controller, self.cfg.success_radius
+        reached_before = self.reached
+        for _ in range(self.substeps):
+            ls = self._inner(ls, prep, self.target, sim, snake, ctrl, r)
+        self.rod, self.ctrl, self.destroyed, self.reached, active, silent, self.torque = ls
+        dt = self.snake.cfg.dt
+        newly = self.reached & ~reached_before
+        self.game_time = torch.where(newly, self.steps * self.step_seconds + active * dt, self.game_time)
+        self.silence = silent / (self.substeps * self.snake.segments)
+        self.steps = self.steps + 1
+        l = self.head_distance()
+        reward = self.reward(l, self.destroyed)
+        terminated = self.reached | self.destroyed
+        truncated = (self.steps >= self.max_steps) & ~terminated
+        return StepResult(self.observation(), reward, terminated, truncated, self.readouts())
+
+    # --- readouts ----------------------------------------------------------------------------------------------
+    def head_distance(self) -> Tensor:
+        """(B,) distance l from the head (node 0) to the target, m."""
+        return (self.rod.x[:2, 0] - self.target).norm(dim=0)
+
+    def reward(self, l: Tensor, destroyed: Tensor) -> Tensor:
+        """r1 + r2 + r3 + r4 (module docstring) for distances l (B,) and destruction flags (B,)."""
+        r1 = torch.zeros_like(l)
+        for dist, value in reversed(self.cfg.reward_tiers):  # nearest tier wins
+            r1 = torch.where(l < dist, value, r1)
+        r2 = torch.where(l < self.cfg.goal_distance, self.cfg.goal_bonus, 0.0)
+        r4 = torch.where(destroyed, self.cfg.destruction_penalty, 0.0)
+        return r1 + r2 - l * l + r4
+
+    def observation(self) -> Tensor:
+        """(B, obs_dim): target − x_i for every node, then target − y_i, then the controller's extra."""
+        rel = self.target[:, None, :] - self.rod.x[:2]  # (2, N+1, B)
+        parts = [rel[0].T, rel[1].T]
+        if self.controller.obs_dim:
+            parts.append(self.controller.observation(self.ctrl))
+        return torch.cat(parts, dim=1)
+
+    def readouts(self) -> dict[str, Tensor]:
+        """Batch-first tensors for evaluation and recording."""
+        out = {
+            "head_distance": self.head_distance(),
+            "node_positions": self.rod.x.permute(2, 1, 0),  # (B, N+1, 3)
+            "target": self.target.T,
+            "silence": self.silence,
+            "torque": self.torque.T,
+            "reached": self.reached,
+            "destroyed": self.destroyed,
+            "game_time": self.game_time,
+            "time": self.steps * self.step_seconds,
+        }
+        out.update(self.controller.readouts(self.ctrl, self.prep))
+        return out
