@@ -59,15 +59,17 @@ class TaskConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "TaskConfig":
+        """Build from a plain dict (lists become tuples); unknown keys are refused by name."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
             raise ConfigError(f"unknown env setting(s) {unknown}; accepted: {sorted(known)}.")
+        return cls(**{k: _tuples(v) for k, v in d.items()})
 
-        def tup(v):
-            return tuple(tup(x) for x in v) if isinstance(v, (list, tuple)) or hasattr(v, "__iter__") and not isinstance(v, str) else v
 
-        return cls(**{k: (tup(v) if not isinstance(v, (str, int, float, bool)) else v) for k, v in d.items()})
+def _tuples(v):
+    """Nested lists -> nested tuples (configs arrive as lists, frozen dataclasses want tuples)."""
+    return tuple(_tuples(x) for x in v) if isinstance(v, (list, tuple)) else v
 
 
 class LoopState(NamedTuple):
@@ -264,7 +266,7 @@ class TargetReaching:
             "reached": self.reached,
             "destroyed": self.destroyed,
             "game_time": self.game_time,
-            "time": self.steps * self.step_seconds,
+            "time": (self.steps * self.step_seconds).to(self.dtype),
         }
         out.update(self.controller.readouts(self.ctrl, self.prep))
         return out

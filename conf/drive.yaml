@@ -1,0 +1,6 @@
+# drive.py: the main config plus the number of random-action env steps.
+defaults:
+  - config
+  - _self_
+
+steps: 4

@@ -1,0 +1,86 @@
+"""From a Hydra config (or a plain dict of the same shape) to the snake, controller, task and env.
+
+Every user mistake raises `ConfigError` with one sentence naming the bad value and what is accepted.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+
+from .controllers import make_controller
+from .errors import ConfigError
+from .physics import SnakeConfig
+from .task import TargetReaching, TaskConfig
+
+DTYPES = {"float32": torch.float32, "float64": torch.float64}
+
+
+def to_dict(cfg: Any) -> dict:
+    """An OmegaConf node (resolved) or a dict -> a plain dict."""
+    try:
+        from omegaconf import DictConfig, OmegaConf
+
+        if isinstance(cfg, DictConfig):
+            return OmegaConf.to_container(cfg, resolve=True)
+    except ImportError:  # pragma: no cover
+        pass
+    return dict(cfg)
+
+
+def dtype_of(name: str) -> torch.dtype:
+    if name not in DTYPES:
+        raise ConfigError(f"dtype={name!r} is not valid; accepted: {', '.join(DTYPES)}.")
+    return DTYPES[name]
+
+
+def device_of(name: str) -> torch.device:
+    try:
+        dev = torch.device(name)
+    except (RuntimeError, TypeError):
+        raise ConfigError(f"device={name!r} is not valid; accepted: cpu, cuda, cuda:N.") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"device={name!r} was asked for but no CUDA device is available; use device=cpu.")
+    if dev.type not in ("cpu", "cuda"):
+        raise ConfigError(f"device={name!r} is not supported; accepted: cpu, cuda, cuda:N.")
+    return dev
+
+
+def snake_config(cfg: dict) -> SnakeConfig:
+    return SnakeConfig.from_dict(cfg.get("snake", {}))
+
+
+def build_task(cfg: Any, num_envs: int | None = None, seed: int | None = None, **env_overrides) -> TargetReaching:
+    """The batched task described by cfg (keys: controller, snake, env, num_envs, device, dtype, seed)."""
+    c = to_dict(cfg)
+    snake = snake_config(c)
+    ctrl = dict(c.get("controller", {"name": "dts"}))
+    name = ctrl.pop("name", None)
+    if name is None:
+        raise ConfigError("controller.name is missing; accepted: dts, torque, cpg.")
+    controller = make_controller(name, snake.segments, snake.dt, **ctrl)
+    env = TaskConfig.from_dict({**c.get("env", {}), **env_overrides})
+    return TargetReaching(
+        snake, controller, env,
+        num_envs=int(c.get("num_envs", 16)) if num_envs is None else num_envs,
+        dtype=dtype_of(c.get("dtype", "float32")),
+        device=device_of(c.get("device", "cpu")),
+        seed=int(c.get("seed", 0)) if seed is None else seed,
+    )
+
+
+def build_env(cfg: Any, **kw):
+    """A TorchRL `SnakeEnv` over `build_task(cfg, **kw)`."""
+    from .env import SnakeEnv
+
+    return SnakeEnv(build_task(cfg, **kw))
+
+
+def set_threads(cfg: Any) -> int:
+    """torch.set_num_threads(cfg.threads) (default 2); returns the count."""
+    n = to_dict(cfg).get("threads", 2)
+    if not (isinstance(n, int) and n >= 1):
+        raise ConfigError(f"threads={n!r} is not valid: it must be a whole number >= 1.")
+    torch.set_num_threads(n)
+    return n

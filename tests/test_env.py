@@ -1,0 +1,195 @@
+"""The target-reaching task and its TorchRL env."""
+
+import math
+
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from spikingsoft.cli import check_group_overrides
+from spikingsoft.config import build_env, build_task
+from spikingsoft.errors import ConfigError
+from spikingsoft.physics import substep
+
+
+def cfg(controller="dts", snake=(3, 3), num_envs=2, **env):
+    c = {"name": controller}
+    if controller == "torque":
+        c["torque_limit"] = env.pop("torque_limit", 0.1)
+    return {
+        "controller": c, "snake": {"segments": snake[0], "nodes": snake[1]},
+        "env": {"compile": False, **env}, "num_envs": num_envs, "dtype": "float64", "seed": 0,
+    }
+
+
+def test_observation_layout_dts_3x3():
+    task = build_task(cfg())
+    assert task.obs_dim == 23 and task.action_dim == 6
+    target = torch.tensor([[2.0, -1.0], [5.0, 3.0]], dtype=torch.float64).T
+    task.reset(targets=target)
+    u = torch.tensor([[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]], dtype=torch.float64)  # (m, B)
+    task.ctrl = (u, torch.zeros_like(u))
+    obs = task.observation()
+    node_x = -torch.arange(10, dtype=torch.float64) / 3.0  # straight snake along -x from the origin, L = 3
+    assert obs.shape == (2, 23)
+    assert torch.allclose(obs[0, :10], 2.0 - node_x)
+    assert torch.allclose(obs[0, 10:20], torch.full((10,), -1.0, dtype=torch.float64))
+    assert torch.allclose(obs[1, :10], 5.0 - node_x) and torch.allclose(obs[1, 10:20], torch.full((10,), 3.0,
+                                                                                                    dtype=torch.float64))
+    assert obs[:, 20:].tolist() == u.T.tolist()
+
+
+@pytest.mark.parametrize("controller,dim", [("torque", 20), ("cpg", 20), ("dts", 23)])
+def test_observation_size(controller, dim):
+    assert build_task(cfg(controller)).obs_dim == dim
+
+
+@pytest.mark.parametrize(
+    "l,destroyed,expected",
+    [(0.05, False, 10 + 250 - 0.0025), (0.2, False, 10 - 0.04), (0.3, False, 5 - 0.09), (0.7, False, 1 - 0.49),
+     (2.0, False, -4.0), (0.3, True, 5 - 0.09 - 5000)],
+)
+def test_reward_tiers(l, destroyed, expected):
+    task = build_task(cfg())
+    r = task.reward(torch.tensor([l], dtype=torch.float64), torch.tensor([destroyed]))
+    assert r.item() == pytest.approx(expected)
+
+
+def test_success_is_detected_mid_step():
+    """The head touches the target at substep k* of the first env step: the episode terminates with
+    game time k*·dt, and the snake is frozen at the touch."""
+    task = build_task(cfg("torque", num_envs=1))
+    gamma = torch.tensor([[0.1], [-0.1], [0.1]], dtype=torch.float64)
+    s = task.snake.initial_state(1)
+    heads = [s.x[:2, 0, 0].clone()]
+    for _ in range(task.substeps):
+        s = substep(s, task.snake.params, gamma)
+        heads.append(s.x[:2, 0, 0].clone())
+    heads = torch.stack(heads)  # (501, 2)
+    # a target just out of reach at the start, which the head's path enters mid-step
+    direction = (heads[-1] - heads[0]) / (heads[-1] - heads[0]).norm()
+    target = heads[0] + direction * 0.27
+    dist = (heads - target).norm(dim=1)
+    k_star = int(torch.nonzero(dist < 0.25)[0])
+    assert 10 < k_star < task.substeps, "the chosen target must be touched mid-step"
+    task.reset(targets=target[:, None])
+    r = task.step(gamma.T)
+    assert r.terminated.item() and not r.truncated.item() and r.info["reached"].item()
+    assert r.info["game_time"].item() == pytest.approx(k_star * 1e-3)
+    assert r.info["head_distance"].item() == pytest.approx(dist[k_star].item(), abs=1e-12)
+    assert r.reward.item() == pytest.approx(10 - dist[k_star].item() ** 2)
+
+
+def test_destruction_of_one_env_leaves_the_others_unchanged():
+    def run(middle):
+        task = build_task(cfg("torque", num_envs=3, torque_limit=50.0))
+        a = torch.tensor([[0.05, -0.05, 0.05], middle, [0.02, 0.02, -0.05]], dtype=torch.float64)
+        r = task.step(a)
+        return task, r
+
+    calm, r_calm = run([0.05, -0.05, 0.05])
+    wild, r_wild = run([50.0, -50.0, 50.0])  # the paper's literal torque range
+    assert r_wild.info["destroyed"].tolist() == [False, True, False] and r_wild.terminated[1]
+    assert r_wild.reward[1] < -5000 + 1
+    for a, b in zip(calm.rod, wild.rod):
+        assert torch.equal(a[..., [0, 2]], b[..., [0, 2]])
+        assert torch.isfinite(b).all()
+    assert torch.equal(r_calm.obs[[0, 2]], r_wild.obs[[0, 2]])
+    assert torch.isfinite(r_wild.obs).all()
+
+
+def test_truncation_at_time_limit_and_partial_reset():
+    task = build_task(cfg("torque", num_envs=3, time_limit=1.0, control_hz=10.0))
+    a = torch.zeros(3, 3, dtype=torch.float64)
+    for k in range(10):
+        r = task.step(a)
+        assert r.truncated.all() == (k == 9)
+    before = [t.clone() for t in task.rod]
+    target_before = task.target.clone()
+    task.reset(torch.tensor([False, True, False]))
+    assert task.steps.tolist() == [10, 0, 10]
+    assert torch.equal(task.target[:, [0, 2]], target_before[:, [0, 2]])
+    assert not torch.equal(task.target[:, 1], target_before[:, 1])
+    for a_, b_ in zip(before, task.rod):
+        assert torch.equal(a_[..., [0, 2]], b_[..., [0, 2]])
+
+
+def test_targets_fill_the_disk():
+    task = build_task(cfg(num_envs=1))
+    t = task.sample_targets(20000)
+    r = (t - torch.tensor([[4.0], [0.0]], dtype=torch.float64)).norm(dim=0)
+    assert r.max() <= 8.0
+    assert (r < 4.0).double().mean().item() == pytest.approx(0.25, abs=0.02)  # area-uniform
+    assert t[0].mean().item() == pytest.approx(4.0, abs=0.1)
+
+
+def test_seeded_runs_reproduce_exactly():
+    def run():
+        env = build_env(cfg(num_envs=2, control_hz=20.0))
+        env.set_seed(7)
+        torch.manual_seed(3)
+        return env.rollout(3, break_when_any_done=False)
+
+    a, b = run(), run()
+    assert torch.equal(a["next", "observation"], b["next", "observation"])
+    assert torch.equal(a["target"], b["target"])
+
+
+@pytest.mark.parametrize("controller", ["dts", "torque", "cpg"])
+@pytest.mark.parametrize("snake", [(3, 3), (1, 3)])
+def test_check_env_specs(controller, snake):
+    env = build_env(cfg(controller, snake, num_envs=2, control_hz=20.0, time_limit=0.1))
+    check_env_specs(env)
+
+
+def test_env_partial_reset_through_mask():
+    env = build_env(cfg("torque", num_envs=3, control_hz=20.0, time_limit=0.1))
+    td = env.reset()
+    td = env.rollout(2, break_when_any_done=False, auto_reset=False, tensordict=td)
+    # time limit 0.1 s = 2 steps: everyone is done; reset only env 0
+    state_before = [t.clone() for t in env.task.rod]
+    reset_td = td[:, -1]["next"].clone()
+    reset_td.set("_reset", torch.tensor([[True], [False], [False]]))
+    out = env.reset(reset_td)
+    assert env.task.steps.tolist() == [0, 2, 2]
+    for a, b in zip(state_before, env.task.rod):
+        assert torch.equal(a[..., 1:], b[..., 1:])
+    assert out["observation"].shape == (3, 20)
+
+
+def test_nan_action_does_not_reach_the_physics():
+    task = build_task(cfg("torque", num_envs=2, control_hz=20.0))
+    r = task.step(torch.tensor([[float("nan")] * 3, [0.05, 0.05, 0.05]], dtype=torch.float64))
+    assert torch.isfinite(r.obs).all() and not r.terminated.any()
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [(["controller=lif"], "controller=lif is not a known controller; accepted: cpg, dts, torque."),
+     (["snake=3x0"], "snake=3x0 is not a known snake; accepted: 1x3, 3x3, 3x6, 5x3"),
+     (["-m", "snake=1x3,4x4"], "snake=4x4 is not a known snake"),
+     (["controller=dts", "snake.nodes=4", "seed=3"], None)],
+)
+def test_cli_group_choices(argv, needle):
+    msg = check_group_overrides(argv)
+    assert (msg is None) if needle is None else (needle in msg)
+
+
+@pytest.mark.parametrize(
+    "patch,needle",
+    [({"dtype": "float16"}, "dtype='float16' is not valid; accepted: float32, float64."),
+     ({"device": "tpu"}, "device='tpu'"),
+     ({"num_envs": 0}, "num_envs=0 is not valid"),
+     ({"env": {"time_limit": -1}}, "env.time_limit=-1 is not valid"),
+     ({"env": {"control_hz": 3.0}}, "one env step must be a whole number of substeps"),
+     ({"env": {"horizon": 3}}, "unknown env setting(s) ['horizon']"),
+     ({"snake": {"segments": 3, "nodes": 0}}, "snake.nodes=0 is not valid"),
+     ({"snake": {"segmnets": 3}}, "unknown snake setting(s) ['segmnets']")],
+)
+def test_config_errors_are_one_sentence(patch, needle):
+    c = cfg()
+    for k, v in patch.items():
+        c[k] = {**c[k], **v} if isinstance(v, dict) and k != "env" else v
+    with pytest.raises(ConfigError) as e:
+        build_task(c)
+    assert needle in str(e.value) and str(e.value).count(". ") == 0
