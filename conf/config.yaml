@@ -1,12 +1,23 @@
 # SpikingSoft: top-level config. Pick the pieces with `controller=dts|torque|cpg snake=1x3|3x3|5x3|3x6`.
 defaults:
+  - _self_          # first, so presets such as ppo=smoke may change the values below
   - controller: dts
   - snake: 3x3
   - env: default
-  - _self_
+  - ppo: default
 
-num_envs: 16       # snakes simulated together (the TorchRL batch)
+num_envs: 256      # snakes simulated together (the TorchRL batch)
 device: cpu        # cpu or cuda
 dtype: float32     # float32 for speed, float64 for parity with PyElastica
 seed: 0
-threads: 2         # torch.set_num_threads; keep at or below the cores a job owns
+threads: auto      # torch.set_num_threads; auto = the machine's cores shared among parallel (joblib) jobs
+resume: null       # a run folder or checkpoint.pt to continue (train.py resume=outputs/...)
+
+hydra:
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${controller.name}_${snake.segments}x${snake.nodes}_seed${seed}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}_${controller.name}_${snake.segments}x${snake.nodes}_seed${seed}
+  job:
+    chdir: false

@@ -5,6 +5,7 @@ Every user mistake raises `ConfigError` with one sentence naming the bad value a
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import torch
@@ -77,10 +78,26 @@ def build_env(cfg: Any, **kw):
     return SnakeEnv(build_task(cfg, **kw))
 
 
+def parallel_jobs() -> int:
+    """How many jobs of this sweep run at once on this machine (joblib's n_jobs; 1 otherwise)."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        launcher = HydraConfig.get().launcher
+        if "joblib" in str(launcher.get("_target_", "")).lower():
+            n = int(launcher.get("n_jobs", -1))
+            return os.cpu_count() or 1 if n < 1 else n
+    except Exception:  # not under Hydra, or no launcher config
+        pass
+    return 1
+
+
 def set_threads(cfg: Any) -> int:
-    """torch.set_num_threads(cfg.threads) (default 2); returns the count."""
-    n = to_dict(cfg).get("threads", 2)
+    """torch.set_num_threads(cfg.threads); 'auto' shares the machine's cores among parallel jobs. Returns it."""
+    n = to_dict(cfg).get("threads", "auto")
+    if n == "auto":
+        n = max(1, (os.cpu_count() or 1) // parallel_jobs())
     if not (isinstance(n, int) and n >= 1):
-        raise ConfigError(f"threads={n!r} is not valid: it must be a whole number >= 1.")
+        raise ConfigError(f"threads={n!r} is not valid: it must be a whole number >= 1 or auto.")
     torch.set_num_threads(n)
     return n

@@ -1,0 +1,18 @@
+# PPO (Section III: separate 2x64 MLP actor and critic, 1e7 env steps).
+total_frames: 10000000   # env steps over all snakes
+steps_per_env: 16        # rollout length per iteration: frames_per_batch = num_envs * steps_per_env
+time_limit: 25.0         # training episode length, s (evaluation uses env.time_limit = 50 s)
+epochs: 10
+minibatch_size: 2048
+lr: 3.0e-4
+gamma: 0.99
+lmbda: 0.95
+clip_epsilon: 0.2
+entropy_coeff: 1.0e-3
+critic_coeff: 0.5
+loss_critic_type: smooth_l1
+normalize_advantage: true
+max_grad_norm: 0.5
+reward_scale: 0.01       # rewards seen by PPO are scaled by this; logs show the paper's unscaled rewards
+hidden: [64, 64]
+checkpoint_every: 10     # iterations

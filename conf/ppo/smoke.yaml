@@ -1,0 +1,14 @@
+# @package _global_
+# About a minute on a 2-core laptop: for the README and the tests. Eager physics (no compile wait).
+defaults:
+  - default@ppo
+num_envs: 8
+ppo:
+  total_frames: 192
+  steps_per_env: 8
+  time_limit: 10.0
+  epochs: 4
+  minibatch_size: 32
+  checkpoint_every: 1
+env:
+  compile: false

@@ -1,0 +1,73 @@
+"""Checkpoints: written atomically (temp file + rename), found from a run folder or a file, checked against the
+run that wants them."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ..errors import ConfigError
+
+FILENAME = "checkpoint.pt"
+
+
+def save_atomic(obj: Any, path: str | Path) -> Path:
+    """torch.save to a temp file in the same folder, fsync, then rename over `path`: never a half-written file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def resolve(path: str | Path) -> Path:
+    """A checkpoint file from a file path or a run folder (its checkpoint.pt)."""
+    p = Path(path).expanduser()
+    if p.is_dir():
+        p = p / FILENAME
+    if not p.is_file():
+        raise ConfigError(f"no checkpoint at {str(path)!r}: give a run folder holding {FILENAME} or the file itself.")
+    return p
+
+
+def load(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
+    """Load a checkpoint; an unreadable file is refused in one sentence."""
+    p = resolve(path)
+    try:
+        ckpt = torch.load(p, map_location=map_location, weights_only=False)
+    except Exception as e:  # corrupt, truncated, not a torch file
+        raise ConfigError(f"checkpoint {str(p)!r} cannot be read ({type(e).__name__}); it is not a SpikingSoft "
+                          "checkpoint or it is damaged.") from None
+    if not isinstance(ckpt, dict) or "identity" not in ckpt:
+        raise ConfigError(f"{str(p)!r} is not a SpikingSoft checkpoint.")
+    ckpt["path"] = str(p)
+    return ckpt
+
+
+def identity(cfg: dict) -> dict:
+    """What a checkpoint must share with the run that loads it."""
+    s = cfg["snake"]
+    return {"controller": cfg["controller"]["name"], "snake": f"{s['segments']}x{s['nodes']}"}
+
+
+def check_compatible(ckpt: dict, wanted: dict) -> None:
+    """Refuse a checkpoint of another controller or snake size, in one sentence."""
+    have = ckpt["identity"]
+    diff = [k for k in ("controller", "snake") if k in wanted and wanted[k] != have.get(k)]
+    if diff:
+        theirs = " ".join(f"{k}={have.get(k)}" for k in ("controller", "snake"))
+        ours = " ".join(f"{k}={wanted[k]}" for k in diff)
+        raise ConfigError(f"checkpoint {ckpt.get('path', '')!r} was trained with {theirs}, but this run asks for "
+                          f"{ours}; use a matching checkpoint or drop the override.")

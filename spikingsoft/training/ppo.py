@@ -1,0 +1,216 @@
+"""PPO on the batched snake env with TorchRL's Collector, GAE, ClipPPOLoss and replay buffer.
+
+One iteration: collect num_envs x steps_per_env frames with the stochastic policy, compute GAE, run `epochs`
+passes of minibatch updates, update the observation normaliser, log, and checkpoint every `checkpoint_every`
+iterations and at the end. Resuming restores networks, optimiser, normaliser, RNG states and counters; the
+envs restart fresh episodes.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
+from torchrl.envs import RewardSum, TransformedEnv
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+from ..config import build_task, to_dict
+from ..env import SnakeEnv
+from ..errors import ConfigError
+from . import checkpoint as ckpt_io
+from .networks import make_actor_critic
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    total_frames: int = 10_000_000
+    steps_per_env: int = 16
+    time_limit: float = 25.0
+    epochs: int = 10
+    minibatch_size: int = 2048
+    lr: float = 3e-4
+    gamma: float = 0.99
+    lmbda: float = 0.95
+    clip_epsilon: float = 0.2
+    entropy_coeff: float = 1e-3
+    critic_coeff: float = 0.5
+    loss_critic_type: str = "smooth_l1"
+    normalize_advantage: bool = True
+    max_grad_norm: float = 0.5
+    reward_scale: float = 0.01
+    hidden: tuple[int, ...] = (64, 64)
+    checkpoint_every: int = 10
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PPOConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ConfigError(f"unknown ppo setting(s) {unknown}; accepted: {sorted(known)}.")
+        d = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()}
+        c = cls(**d)
+        for k in ("total_frames", "steps_per_env", "epochs", "minibatch_size", "checkpoint_every"):
+            v = getattr(c, k)
+            if not (isinstance(v, int) and v >= 1):
+                raise ConfigError(f"ppo.{k}={v!r} is not valid: it must be a whole number >= 1.")
+        for k in ("lr", "time_limit", "reward_scale"):
+            if not getattr(c, k) > 0:
+                raise ConfigError(f"ppo.{k}={getattr(c, k)!r} is not valid: it must be positive.")
+        if not (0 < c.gamma <= 1 and 0 <= c.lmbda <= 1):
+            raise ConfigError(f"ppo.gamma={c.gamma} / ppo.lmbda={c.lmbda} are not valid: they must lie in (0, 1].")
+        return c
+
+
+class Trainer:
+    """Builds everything from a resolved config dict and trains into `run_dir`."""
+
+    def __init__(self, cfg: dict, run_dir: str | Path, resume: dict | None = None):
+        self.cfg = cfg
+        self.run_dir = Path(run_dir)
+        self.ppo = PPOConfig.from_dict(cfg.get("ppo", {}))
+        seed = int(cfg.get("seed", 0))
+        torch.manual_seed(seed)
+        self.task = build_task(cfg, time_limit=self.ppo.time_limit)
+        self.env = TransformedEnv(SnakeEnv(self.task), RewardSum())
+        self.env.set_seed(seed)
+        lo, hi = self.task.controller.action_bounds
+        self.actor, self.critic, self.norm = make_actor_critic(
+            self.task.obs_dim, self.task.action_dim, lo, hi, list(self.ppo.hidden), self.task.dtype, self.task.device
+        )
+        self.loss = ClipPPOLoss(
+            self.actor, self.critic, clip_epsilon=self.ppo.clip_epsilon, entropy_coeff=self.ppo.entropy_coeff,
+            critic_coeff=self.ppo.critic_coeff, loss_critic_type=self.ppo.loss_critic_type,
+            normalize_advantage=self.ppo.normalize_advantage,
+        )
+        self.gae = GAE(gamma=self.ppo.gamma, lmbda=self.ppo.lmbda, value_network=self.critic, average_gae=False)
+        self.optim = torch.optim.Adam(self.loss.parameters(), lr=self.ppo.lr)
+        self.iteration, self.frames = 0, 0
+        if resume is not None:
+            self._restore(resume)
+        self.frames_per_batch = self.task.num_envs * self.ppo.steps_per_env
+
+    # --- checkpoints ---------------------------------------------------------------------------------------------
+    def state(self) -> dict:
+        return {
+            "format": 1,
+            "identity": {**ckpt_io.identity(self.cfg), "obs_dim": self.task.obs_dim,
+                         "action_dim": self.task.action_dim},
+            "config": self.cfg,
+            "iteration": self.iteration,
+            "frames": self.frames,
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "optimizer": self.optim.state_dict(),
+            "rng": {"torch": torch.get_rng_state(), "task": self.task.generator.get_state()},
+        }
+
+    def save(self) -> Path:
+        return ckpt_io.save_atomic(self.state(), self.run_dir / ckpt_io.FILENAME)
+
+    def _restore(self, ck: dict) -> None:
+        self.actor.load_state_dict(ck["actor"])
+        self.critic.load_state_dict(ck["critic"])
+        self.optim.load_state_dict(ck["optimizer"])
+        torch.set_rng_state(ck["rng"]["torch"])
+        self.task.generator.set_state(ck["rng"]["task"])
+        self.iteration, self.frames = int(ck["iteration"]), int(ck["frames"])
+
+    # --- training ----------------------------------------------------------------------------------------------
+    def train(self, progress: bool = True, on_iteration=None) -> dict:
+        """Train until total_frames; returns the last iteration's metrics."""
+        from .logs import RunLogger
+
+        remaining = self.ppo.total_frames - self.frames
+        if remaining <= 0:
+            log.info("nothing to do: %d frames already trained", self.frames)
+            return {}
+        logger = RunLogger(self.run_dir, first_iteration=self.iteration)
+        collector = Collector(self.env, self.actor, frames_per_batch=self.frames_per_batch,
+                              total_frames=-(-remaining // self.frames_per_batch) * self.frames_per_batch,
+                              auto_register_policy_transforms=False)
+        buffer = TensorDictReplayBuffer(
+            storage=LazyTensorStorage(self.frames_per_batch, device=self.task.device),
+            sampler=SamplerWithoutReplacement(), batch_size=min(self.ppo.minibatch_size, self.frames_per_batch),
+        )
+        bar = _progress(self.ppo.total_frames, self.frames, progress)
+        metrics: dict = {}
+        t_collect = time.perf_counter()
+        for data in collector:
+            collect_s = time.perf_counter() - t_collect
+            t0 = time.perf_counter()
+            metrics = self._update(data, buffer)
+            update_s = time.perf_counter() - t0
+            self.iteration += 1
+            self.frames += data.numel()
+            metrics.update(frames=self.frames, fps=data.numel() / (collect_s + update_s),
+                           collect_s=collect_s, update_s=update_s)
+            logger.log(self.iteration, metrics)
+            if self.iteration % self.ppo.checkpoint_every == 0 or self.frames >= self.ppo.total_frames:
+                self.save()
+            bar.update(data.numel())
+            bar.set_postfix(reward=f"{metrics['episode_reward']:.0f}", success=f"{metrics['success_rate']:.0%}",
+                            destroyed=f"{metrics['destruction_rate']:.0%}", fps=f"{metrics['fps']:.0f}")
+            if on_iteration is not None:
+                on_iteration(self, metrics)
+            collector.update_policy_weights_()
+            t_collect = time.perf_counter()
+        collector.shutdown()
+        bar.close()
+        self.save()
+        logger.close()
+        return metrics
+
+    def _update(self, data: TensorDict, buffer: TensorDictReplayBuffer) -> dict:
+        nxt = data["next"]
+        done = nxt["done"].squeeze(-1)
+        episodes = int(done.sum())
+        ep_reward = nxt["episode_reward"].squeeze(-1)[done]
+        stats = {
+            "episodes": episodes,
+            "episode_reward": ep_reward.mean().item() if episodes else float("nan"),
+            "success_rate": nxt["reached"].squeeze(-1)[done].float().mean().item() if episodes else float("nan"),
+            "destruction_rate": nxt["destroyed"].squeeze(-1)[done].float().mean().item() if episodes else float("nan"),
+            "step_reward": nxt["reward"].mean().item(),
+            "silence_rate": nxt["silence"].mean().item(),
+        }
+        train = data.exclude("episode_reward", ("next", "episode_reward"))
+        train.set(("next", "reward"), nxt["reward"] * self.ppo.reward_scale)
+        with torch.no_grad():
+            self.gae(train)
+        buffer.empty()
+        buffer.extend(train.reshape(-1))
+        sums: dict[str, float] = {}
+        n = 0
+        for _ in range(self.ppo.epochs):
+            for _ in range(max(1, len(buffer) // buffer._batch_size)):
+                mb = buffer.sample()
+                out = self.loss(mb)
+                loss = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+                self.optim.zero_grad()
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.ppo.max_grad_norm)
+                self.optim.step()
+                for k in ("loss_objective", "loss_critic", "loss_entropy", "entropy"):
+                    if k in out.keys():
+                        sums[k] = sums.get(k, 0.0) + out[k].item()
+                n += 1
+        self.norm.update(data["observation"])
+        stats.update({k: v / n for k, v in sums.items()})
+        return stats
+
+
+def _progress(total: int, initial: int, enabled: bool):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, unit="frames", disable=not enabled, dynamic_ncols=True,
+                smoothing=0.1)

@@ -1,0 +1,71 @@
+"""What `train.py` does with its Hydra config: set up, resume or start, train, plot."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from ..config import set_threads, to_dict
+from ..errors import ConfigError
+from . import checkpoint as ckpt_io
+
+
+def explicit_overrides() -> dict[str, str]:
+    """The key=value overrides given on this command line (empty outside Hydra)."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        items = HydraConfig.get().overrides.task
+    except Exception:
+        return {}
+    out = {}
+    for item in items:
+        if "=" in item:
+            k, v = item.split("=", 1)
+            out[k.lstrip("+~")] = v
+    return out
+
+
+def output_dir(cfg: DictConfig) -> Path:
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return Path(HydraConfig.get().runtime.output_dir)
+    except Exception:
+        return Path(OmegaConf.select(cfg, "run_dir", default="outputs/run"))
+
+
+def main(cfg: DictConfig, progress: bool = True) -> Path:
+    """Train as configured (or continue `resume`); returns the run folder."""
+    from .ppo import Trainer
+
+    c = to_dict(cfg)
+    resume = c.pop("resume", None)
+    c.pop("run_dir", None)
+    if resume:
+        ck = ckpt_io.load(resume)
+        over = explicit_overrides()
+        wanted = {}
+        if "controller" in over or "controller.name" in over:
+            wanted["controller"] = c["controller"]["name"]
+        if "snake" in over or "snake.segments" in over or "snake.nodes" in over:
+            wanted["snake"] = f"{c['snake']['segments']}x{c['snake']['nodes']}"
+        ckpt_io.check_compatible(ck, wanted)
+        run_cfg = ck["config"]
+        if "ppo.total_frames" in over:  # the one setting a resume may change: train for longer
+            run_cfg["ppo"]["total_frames"] = c["ppo"]["total_frames"]
+        run_dir = Path(ck["path"]).parent
+        set_threads(run_cfg | {"threads": c.get("threads", "auto")})
+        trainer = Trainer(run_cfg, run_dir, resume=ck)
+        print(f"resuming {run_dir} at iteration {trainer.iteration} ({trainer.frames} frames)")
+    else:
+        run_dir = output_dir(cfg)
+        set_threads(c)
+        trainer = Trainer(c, run_dir)
+    trainer.train(progress=progress)
+    from .logs import plot_curves
+
+    png = plot_curves(run_dir)
+    print(f"checkpoint: {run_dir / ckpt_io.FILENAME}\ncurves: {png}\nlogs: {run_dir / 'logs'}")
+    return run_dir
