@@ -32,6 +32,15 @@ def save_atomic(obj: Any, path: str | Path) -> Path:
     return path
 
 
+def remove_stale_temps(folder: str | Path) -> int:
+    """Delete temp files a killed writer left behind (the real checkpoint is never touched); returns the count."""
+    n = 0
+    for f in Path(folder).glob(f".{FILENAME}.*.tmp"):
+        f.unlink(missing_ok=True)
+        n += 1
+    return n
+
+
 def resolve(path: str | Path) -> Path:
     """A checkpoint file from a file path or a run folder (its checkpoint.pt)."""
     p = Path(path).expanduser()

@@ -56,6 +56,7 @@ def main(cfg: DictConfig, progress: bool = True) -> Path:
         if "ppo.total_frames" in over:  # the one setting a resume may change: train for longer
             run_cfg["ppo"]["total_frames"] = c["ppo"]["total_frames"]
         run_dir = Path(ck["path"]).parent
+        ckpt_io.remove_stale_temps(run_dir)
         set_threads(run_cfg | {"threads": c.get("threads", "auto")})
         trainer = Trainer(run_cfg, run_dir, resume=ck)
         print(f"resuming {run_dir} at iteration {trainer.iteration} ({trainer.frames} frames)")

@@ -1,0 +1,159 @@
+"""PPO training: smoke run, checkpoints, resume, seeding, kill-and-resume, refusal, joblib multirun."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from spikingsoft.errors import ConfigError
+from spikingsoft.training import checkpoint as ckpt_io
+from spikingsoft.training.logs import read_scalars
+from spikingsoft.training.ppo import Trainer
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def tiny_cfg(seed=0, total=48, controller="dts"):
+    """4 snakes, 20 Hz control (50 substeps a step), 3-step rollouts: a few seconds per iteration, eager."""
+    return {
+        "controller": {"name": controller}, "snake": {"segments": 3, "nodes": 3},
+        "env": {"compile": False, "control_hz": 20.0},
+        "ppo": {"total_frames": total, "steps_per_env": 4, "time_limit": 0.4, "epochs": 2, "minibatch_size": 8,
+                "checkpoint_every": 1},
+        "num_envs": 4, "dtype": "float32", "device": "cpu", "seed": seed,
+    }
+
+
+def test_smoke_run_writes_checkpoint_and_logs(tmp_path):
+    t = Trainer(tiny_cfg(), tmp_path)
+    t.train(progress=False)
+    ck = ckpt_io.load(tmp_path)
+    assert ck["iteration"] == 3 and ck["frames"] == 48
+    assert ck["identity"] == {"controller": "dts", "snake": "3x3", "obs_dim": 23, "action_dim": 6}
+    s = read_scalars(tmp_path)
+    assert [i for i, _ in s["frames"]] == [1, 2, 3]
+    assert "episode_reward" in s and all(v <= 0 or v < 300 for _, v in s["episode_reward"])
+    from spikingsoft.training.logs import plot_curves
+
+    png = plot_curves(tmp_path)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert any((tmp_path / "logs" / "tensorboard").rglob("events.out.tfevents*"))
+
+
+def test_resume_continues_and_same_seed_reproduces(tmp_path):
+    a = Trainer(tiny_cfg(total=32), tmp_path / "a")
+    a.train(progress=False)
+    ck = ckpt_io.load(tmp_path / "a")
+    cfg = ck["config"]
+    cfg["ppo"]["total_frames"] = 64
+    resumed = Trainer(cfg, tmp_path / "a", resume=ck)
+    assert resumed.iteration == 2
+    resumed.train(progress=False)
+    assert [i for i, _ in read_scalars(tmp_path / "a")["frames"]] == [1, 2, 3, 4]
+    # the same seed twice gives the same curve and the same weights
+    b = Trainer(tiny_cfg(total=32), tmp_path / "b")
+    b.train(progress=False)
+    assert read_scalars(tmp_path / "a")["loss_critic"][:2] == read_scalars(tmp_path / "b")["loss_critic"]
+    wa = ck["actor"]
+    for k, v in b.actor.state_dict().items():
+        assert torch.equal(v, wa[k]), k
+    c = Trainer(tiny_cfg(seed=1, total=32), tmp_path / "c")
+    c.train(progress=False)
+    assert read_scalars(tmp_path / "c")["loss_critic"] != read_scalars(tmp_path / "b")["loss_critic"]
+
+
+def test_normaliser_statistics_are_saved_with_the_policy(tmp_path):
+    t = Trainer(tiny_cfg(total=16), tmp_path)
+    t.train(progress=False)
+    ck = ckpt_io.load(tmp_path)
+    keys = [k for k in ck["actor"] if k.endswith(("mean", "var", "count"))]
+    assert len(keys) == 3
+    count = [v for k, v in ck["actor"].items() if k.endswith("count")][0]
+    assert int(count) == 16
+    mean = [v for k, v in ck["actor"].items() if k.endswith("mean")][0]
+    assert mean.abs().sum() > 0
+
+
+def test_unreadable_and_foreign_checkpoints_are_refused(tmp_path):
+    (tmp_path / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ConfigError, match="cannot be read"):
+        ckpt_io.load(tmp_path)
+    with pytest.raises(ConfigError, match="no checkpoint at"):
+        ckpt_io.load(tmp_path / "missing")
+    ck = {"identity": {"controller": "dts", "snake": "3x3"}, "path": "x/checkpoint.pt"}
+    with pytest.raises(ConfigError, match="trained with controller=dts snake=3x3, but this run asks for snake=5x3"):
+        ckpt_io.check_compatible(ck, {"snake": "5x3"})
+    ckpt_io.check_compatible(ck, {"controller": "dts", "snake": "3x3"})
+
+
+def test_atomic_save_leaves_the_old_file_when_interrupted(tmp_path, monkeypatch):
+    p = ckpt_io.save_atomic({"identity": {}, "v": 1}, tmp_path / "checkpoint.pt")
+
+    def boom(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(torch, "save", boom)
+    with pytest.raises(KeyboardInterrupt):
+        ckpt_io.save_atomic({"identity": {}, "v": 2}, p)
+    monkeypatch.undo()
+    assert torch.load(p, weights_only=False)["v"] == 1
+    assert list(tmp_path.iterdir()) == [p]
+
+
+def run_train(args, cwd=ROOT, timeout=600, **popen):
+    env = {**os.environ, "HYDRA_FULL_ERROR": "0"}
+    return subprocess.run([sys.executable, "train.py", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout, env=env, **popen)
+
+
+SMALL = ["ppo=smoke", "num_envs=4", "env.control_hz=20", "ppo.steps_per_env=4", "ppo.time_limit=0.4",
+         "ppo.minibatch_size=8", "ppo.epochs=1", "threads=1"]
+
+
+def test_killed_run_resumes_from_its_last_checkpoint(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "train.py", *SMALL, "ppo.total_frames=100000",
+                             f"hydra.run.dir={run_dir}"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    ck_path = run_dir / "checkpoint.pt"
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        if ck_path.exists() and ckpt_io.load(ck_path)["iteration"] >= 2:
+            break
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    ck = ckpt_io.load(ck_path)  # readable: never half-written
+    it = ck["iteration"]
+    assert it >= 2
+    r = run_train([f"resume={run_dir}", f"ppo.total_frames={(it + 1) * 16}"])
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert f"resuming {run_dir} at iteration {it}" in r.stdout
+    assert ckpt_io.load(ck_path)["iteration"] == it + 1
+    iters = [i for i, _ in read_scalars(run_dir)["frames"]]
+    assert iters == list(range(1, it + 2))  # rows logged after the last checkpoint were dropped, then resumed
+    assert not list(run_dir.glob(".checkpoint.pt.*.tmp"))
+
+
+def test_resume_with_another_snake_is_refused_in_one_sentence(tmp_path):
+    t = Trainer(tiny_cfg(total=16), tmp_path)
+    t.train(progress=False)
+    r = run_train([f"resume={tmp_path}", "snake=5x3"], timeout=120)
+    assert r.returncode != 0
+    assert "Traceback" not in r.stderr
+    assert "was trained with controller=dts snake=3x3, but this run asks for snake=5x3" in r.stderr
+
+
+def test_joblib_multirun_two_jobs(tmp_path):
+    r = run_train(["-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "seed=0,1", *SMALL,
+                   "ppo.total_frames=16", f"hydra.sweep.dir={tmp_path}"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    runs = sorted(p.name for p in tmp_path.iterdir() if p.is_dir() and not p.name.startswith("."))
+    assert runs == ["0_dts_3x3_seed0", "1_dts_3x3_seed1"]
+    for name in runs:
+        assert ckpt_io.load(tmp_path / name)["frames"] == 16
