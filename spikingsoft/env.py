@@ -6,7 +6,7 @@ Keys (all batch first, (num_envs, ...)):
 |---|---|---|
 | `action` | (B, A) | the controller's action, bounded (dts: (μ_s, σ_s) in [-3.25, 3.25]; torque: Γ_s; cpg: tonic inputs) |
 | `observation` | (B, 2·(m·n+1) + k) | target − node x, target − node y, then the controller's k extra values |
-| `head_distance`, `silence`, `game_time`, `time` | (B, 1) | head-target distance (m); fraction of silent (substep, segment) pairs in the step; time of first touch (s); episode time (s) |
+| `head_distance`, `silence`, `active_substeps`, `game_time`, `time` | (B, 1) | head-target distance (m); fraction of silent (substep, segment) pairs among the substeps played in the step; substeps played before a touch or destruction froze the snake; time of first touch (s); episode time (s) |
 | `reached`, `destroyed` | (B, 1) bool | |
 | `target` | (B, 2) | |
 | `node_positions` | (B, m·n+1, 3) | lab frame |
@@ -26,10 +26,6 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from .task import TargetReaching
-
-_BOOL_KEYS = ("reached", "destroyed")
-_SCALAR_KEYS = ("head_distance", "silence", "game_time", "time")
-
 
 class SnakeEnv(EnvBase):
     """A batched TorchRL env over a `TargetReaching` task."""

@@ -160,6 +160,7 @@ class TargetReaching:
         self.reached = torch.zeros(B, dtype=torch.bool, device=self.device)
         self.game_time = torch.zeros(B, dtype=dtype, device=self.device)
         self.silence = torch.zeros(B, dtype=dtype, device=self.device)
+        self.active = torch.zeros(B, dtype=dtype, device=self.device)
         self.torque = torch.zeros(m, B, dtype=dtype, device=self.device)
         self.reset()
 
@@ -200,15 +201,21 @@ class TargetReaching:
             new_t = self.sample_targets(k) if targets is None else targets.to(self.target)
             self.target = self.target.clone()
             self.target[:, mask] = new_t
-            for name in ("steps", "game_time", "silence"):
+            for name in ("steps", "game_time", "silence", "active"):
                 setattr(self, name, torch.where(mask, 0, getattr(self, name)))
             self.destroyed = self.destroyed & ~mask
             self.reached = self.reached & ~mask
             self.torque = torch.where(mask, 0.0, self.torque)
         return self.observation()
 
-    def step(self, action: Tensor) -> StepResult:
-        """Hold `action` (B, action_dim) for one env step of `substeps` substeps."""
+    def step(self, action: Tensor, trace: Tensor | None = None, trace_every: int = 10) -> StepResult:
+        """Hold `action` (B, action_dim) for one env step of `substeps` substeps.
+
+        trace: indices (k,) of envs whose substeps to keep (for recordings): `info["trace"]` then holds
+        `torque` (S, k, m) and the controller's readouts (S, k, ·) at every substep, and `node_positions`
+        (S / trace_every, k, N+1, 3) with `body_substep` (S / trace_every,), the substep index of each body frame
+        (1-based within the step).
+        """
         action = action.to(device=self.device, dtype=self.dtype)
         if action.shape != (self.num_envs, self.action_dim):
             raise ValueError(f"action has shape {tuple(action.shape)}, expected {(self.num_envs, self.action_dim)}")
@@ -219,19 +226,35 @@ class TargetReaching:
         ls = LoopState(self.rod, self.ctrl, self.destroyed, self.reached, zero, zero, self.torque)
         sim, snake, ctrl, r = self.snake.params, self.snake, self.controller, self.cfg.success_radius
         reached_before = self.reached
-        for _ in range(self.substeps):
+        tr: dict[str, list[Tensor]] | None = {} if trace is not None else None
+        for k in range(self.substeps):
             ls = self._inner(ls, prep, self.target, sim, snake, ctrl, r)
+            if tr is not None:
+                self._trace(tr, ls, prep, trace, k, trace_every)
         self.rod, self.ctrl, self.destroyed, self.reached, active, silent, self.torque = ls
         dt = self.snake.cfg.dt
         newly = self.reached & ~reached_before
         self.game_time = torch.where(newly, self.steps * self.step_seconds + active * dt, self.game_time)
-        self.silence = silent / (self.substeps * self.snake.segments)
+        self.active = active
+        self.silence = silent / (active.clamp(min=1) * self.snake.segments)
         self.steps = self.steps + 1
         l = self.head_distance()
         reward = self.reward(l, self.destroyed)
         terminated = self.reached | self.destroyed
         truncated = (self.steps >= self.max_steps) & ~terminated
-        return StepResult(self.observation(), reward, terminated, truncated, self.readouts())
+        info = self.readouts()
+        if tr is not None:
+            info["trace"] = {k: torch.stack(v) for k, v in tr.items()}
+        return StepResult(self.observation(), reward, terminated, truncated, info)
+
+    def _trace(self, tr: dict, ls: LoopState, prep, idx: Tensor, k: int, every: int) -> None:
+        """Append one substep of the traced envs to tr (lists of (k, ...) tensors)."""
+        tr.setdefault("torque", []).append(ls.torque[:, idx].T)
+        for key, v in self.controller.readouts(ls.ctrl, prep).items():
+            tr.setdefault(key, []).append(v[idx])
+        if (k + 1) % every == 0:
+            tr.setdefault("node_positions", []).append(ls.rod.x[..., idx].permute(2, 1, 0))
+            tr.setdefault("body_substep", []).append(torch.tensor(k + 1))
 
     # --- readouts ----------------------------------------------------------------------------------------------
     def head_distance(self) -> Tensor:
@@ -262,6 +285,7 @@ class TargetReaching:
             "node_positions": self.rod.x.permute(2, 1, 0),  # (B, N+1, 3)
             "target": self.target.T,
             "silence": self.silence,
+            "active_substeps": self.active,
             "torque": self.torque.T,
             "reached": self.reached,
             "destroyed": self.destroyed,

@@ -1,0 +1,18 @@
+# evaluate.py: the paper's evaluation (1000 episodes, random targets, 50 s limit) of checkpoints or random actions.
+defaults:
+  - config
+  - _self_
+
+checkpoint: null     # a run folder, a checkpoint.pt, a multirun folder (every run in it), or a list [a, b]
+policy: trained      # trained: each checkpoint's deterministic policy; random: uniform random actions
+episodes: 1000
+batch: 250           # episodes simulated together
+eval_seed: 2024      # the evaluation targets: the same for every method
+record: 0            # how many of the episodes go into the Rerun recording (one .rrd per evaluated run)
+record_every: 10     # substeps between recorded body frames (100 Hz)
+env:
+  time_limit: 50.0
+
+hydra:
+  run:
+    dir: outputs/eval/${now:%Y-%m-%d}/${now:%H-%M-%S}_${policy}

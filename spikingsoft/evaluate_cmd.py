@@ -1,0 +1,189 @@
+"""What `evaluate.py` does: find the runs, play the episodes, write metrics.json, table.md, episodes CSVs and
+recordings into the output folder, print the table."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig
+
+from .config import build_task, device_of, set_threads, to_dict
+from .errors import ConfigError
+from .evaluation import actor_policy, aggregate, evaluation_targets, random_policy, run_episodes, table
+from .training import checkpoint as ckpt_io
+
+METHOD_NAMES = {"dts": "SpikingSoft controller with PPO", "torque": "Vanilla with PPO",
+                "cpg": "CPG controller with PPO"}
+
+
+def find_checkpoints(spec) -> list[Path]:
+    """Checkpoint files from a run folder, a file, a multirun folder (all runs below it) or a list of those."""
+    if spec is None:
+        return []
+    specs = list(spec) if isinstance(spec, (list, tuple)) else [spec]
+    found: list[Path] = []
+    for s in specs:
+        p = Path(str(s)).expanduser()
+        if p.is_file() or (p / ckpt_io.FILENAME).is_file():
+            found.append(ckpt_io.resolve(p))
+        elif p.is_dir():
+            below = sorted(p.rglob(ckpt_io.FILENAME))
+            if not below:
+                raise ConfigError(f"no checkpoint under {str(s)!r}: give a run folder, a checkpoint.pt or a "
+                                  "multirun folder holding runs.")
+            found.extend(below)
+        else:
+            raise ConfigError(f"no checkpoint at {str(s)!r}: give a run folder holding {ckpt_io.FILENAME} or the "
+                              "file itself.")
+    return found
+
+
+def write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def check_writable(folder: Path) -> None:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise ConfigError(f"the output folder {str(folder)!r} cannot be written ({e.strerror}); choose another "
+                          "with hydra.run.dir=...") from None
+
+
+def validate(c: dict) -> None:
+    episodes, record, batch = c.get("episodes"), c.get("record", 0), c.get("batch", 250)
+    if not (isinstance(episodes, int) and episodes >= 1):
+        raise ConfigError(f"episodes={episodes!r} is not valid: evaluate at least 1 episode (the paper uses 1000).")
+    if not (isinstance(record, int) and 0 <= record <= episodes):
+        raise ConfigError(f"record={record!r} is not valid: it must lie between 0 and episodes={episodes}.")
+    if not (isinstance(batch, int) and batch >= 1):
+        raise ConfigError(f"batch={batch!r} is not valid: it must be a whole number >= 1.")
+    if c.get("policy") not in ("trained", "random"):
+        raise ConfigError(f"policy={c.get('policy')!r} is not valid; accepted: trained, random.")
+    if not isinstance(c.get("record_every", 10), int) or c.get("record_every", 10) < 1:
+        raise ConfigError(f"record_every={c.get('record_every')!r} is not valid: it must be a whole number >= 1.")
+
+
+def evaluate_one(run_cfg: dict, c: dict, actor_state: dict | None, label: str, out_dir: Path) -> dict:
+    """Evaluate one policy on the shared targets; returns its summary (metrics + identity + files)."""
+    from .recording import Recorder
+    from .training.networks import make_actor_critic
+
+    episodes = c["episodes"]
+    env_cfg = {**run_cfg.get("env", {}), "time_limit": c["env"]["time_limit"],
+               "compile": c["env"].get("compile", True)}
+    cfg = {**run_cfg, "env": env_cfg, "device": c.get("device", "cpu")}
+    task = build_task(cfg, num_envs=min(c["batch"], episodes), seed=c["eval_seed"])
+    if actor_state is None:
+        policy = random_policy(task, c["eval_seed"] + 1)
+    else:
+        lo, hi = task.controller.action_bounds
+        hidden = list(run_cfg.get("ppo", {}).get("hidden", [64, 64]))
+        actor, _, _ = make_actor_critic(task.obs_dim, task.action_dim, lo, hi, hidden, task.dtype, task.device)
+        actor.load_state_dict(actor_state)
+        actor.eval()
+        policy = actor_policy(actor)
+    targets = evaluation_targets(episodes, c["eval_seed"], task.cfg.target_center, task.cfg.target_radius)
+    recorder = Recorder(out_dir / f"recording_{label}.rrd", label) if c["record"] else None
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=episodes, unit="episodes", desc=label, dynamic_ncols=True)
+    t0 = time.perf_counter()
+    try:
+        eps = run_episodes(task, policy, targets, record=c["record"], on_record=recorder.add if recorder else None,
+                           trace_every=c.get("record_every", 10), progress=bar.update)
+    finally:
+        bar.close()
+        rrd = recorder.close() if recorder else None
+    metrics = eps.metrics()
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["episode", "target_x", "target_y", "success", "game_time", "total_reward", "silence", "destroyed"])
+    for i in range(len(eps.success)):
+        w.writerow([i, *eps.target[i], int(eps.success[i]), eps.game_time[i], eps.total_reward[i], eps.silence[i],
+                    int(eps.destroyed[i])])
+    episodes_csv = out_dir / f"episodes_{label}.csv"
+    write_atomic(episodes_csv, buf.getvalue())
+    snake = run_cfg["snake"]
+    return {
+        "label": label, "controller": run_cfg["controller"]["name"], "snake": f"{snake['segments']}x{snake['nodes']}",
+        "seed": run_cfg.get("seed"), "policy": c["policy"], "metrics": metrics, "episodes_csv": str(episodes_csv),
+        "recording": str(rrd) if rrd else None, "seconds": time.perf_counter() - t0,
+    }
+
+
+def row_label(r: dict, by: str) -> str:
+    if r["policy"] == "random":
+        name = "Random action"
+        return name if by == "Algorithm" else f"{name} ({r['snake']})"
+    m, n = r["snake"].split("x")
+    if by == "Snake Size":
+        return f"{n} node {m} segment"
+    name = METHOD_NAMES.get(r["controller"], r["controller"])
+    return name if by == "Algorithm" else f"{name}, {n} node {m} segment"
+
+
+def main(cfg: DictConfig, out_dir: Path) -> dict:
+    c = to_dict(cfg)
+    validate(c)
+    device_of(c.get("device", "cpu"))
+    set_threads(c)
+    check_writable(out_dir)
+    paths = find_checkpoints(c.get("checkpoint"))
+    if not paths and c["policy"] == "trained":
+        raise ConfigError("checkpoint is missing: give checkpoint=<run folder or checkpoint.pt>, or evaluate random "
+                          "actions with policy=random.")
+    runs = []
+    if not paths:  # random actions on the configured controller and snake
+        runs.append(evaluate_one(c, c, None, f"random_{c['controller']['name']}_{c['snake']['segments']}x"
+                                               f"{c['snake']['nodes']}", out_dir))
+    for i, p in enumerate(paths):
+        ck = ckpt_io.load(p)
+        rc = ck["config"]
+        ident = ck["identity"]
+        label = f"{ident['controller']}_{ident['snake']}_seed{rc.get('seed', 0)}"
+        if any(r["label"] == label for r in runs):
+            label = f"{label}_{i}"
+        state = None if c["policy"] == "random" else ck["actor"]
+        runs.append(evaluate_one(rc, c, state, label, out_dir) | {"checkpoint": str(p)})
+    # group seeds of one method / snake size
+    groups: dict[tuple, list[dict]] = {}
+    for r in runs:
+        groups.setdefault((r["policy"], r["controller"], r["snake"]), []).append(r)
+    snakes = {k[2] for k in groups}
+    controllers = {(k[0], k[1]) for k in groups}
+    by = "Algorithm" if len(snakes) == 1 else ("Snake Size" if len(controllers) == 1 else "Run")
+    rows, summary = [], []
+    for key, members in groups.items():
+        ms = [m["metrics"] for m in members]
+        agg = aggregate(ms) if len(ms) > 1 else ms[0]
+        label = row_label(members[0], by)
+        rows.append((label, agg))
+        summary.append({"row": label, "policy": key[0], "controller": key[1], "snake": key[2],
+                        "runs": [m["label"] for m in members], "metrics": agg})
+    md = table(rows, by)
+    seeds_note = ("± is the std across training seeds" if any(len(v) > 1 for v in groups.values())
+                  else "± is the std over episodes")
+    md = md + f"\n{c['episodes']} episodes per run, {c['env']['time_limit']:g} s limit, targets from eval_seed=" \
+              f"{c['eval_seed']}; {seeds_note}.\n"
+    result = {"table": summary, "runs": runs, "episodes": c["episodes"], "eval_seed": c["eval_seed"],
+              "time_limit": c["env"]["time_limit"]}
+    write_atomic(out_dir / "metrics.json", json.dumps(result, indent=2))
+    write_atomic(out_dir / "table.md", md)
+    print(md)
+    print(f"metrics: {out_dir / 'metrics.json'}\ntable: {out_dir / 'table.md'}")
+    for r in runs:
+        if r["recording"]:
+            print(f"recording: {r['recording']}  (play it back: rerun {r['recording']})")
+    return result

@@ -1,0 +1,190 @@
+"""Evaluation with the paper's metrics (Section III), in batches of episodes on fixed targets.
+
+Per episode (DESIGN.md):
+- success: the head touched the target (l < 0.25) within the time limit (50 s);
+- game time: the time of the first touch, or the limit;
+- total reward: the sum of the per-step rewards over the episode;
+- silence rate: the fraction of (substep, segment) pairs with zero torque over the episode.
+A method's row gives the success rate and the mean ± std over episodes of the others; several training seeds of
+one method give mean ± std across seeds (the paper's Tables I and II).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from .task import TargetReaching
+
+Policy = Callable[[Tensor], Tensor]
+"""observation (B, obs_dim) -> action (B, action_dim)."""
+
+
+@dataclass
+class Episodes:
+    """Per-episode results, numpy arrays of shape (E,)."""
+
+    success: np.ndarray
+    game_time: np.ndarray
+    total_reward: np.ndarray
+    silence: np.ndarray
+    destroyed: np.ndarray
+    target: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    """(E, 2)."""
+
+    def metrics(self) -> dict:
+        return episode_metrics(self.success, self.game_time, self.total_reward, self.silence, self.destroyed)
+
+
+def episode_metrics(success, game_time, total_reward, silence, destroyed) -> dict:
+    """The paper's metrics of a set of episodes (numpy arrays (E,)): rates in [0, 1], times in s."""
+    n = len(success)
+    if n == 0:
+        raise ValueError("no episodes")
+    return {
+        "episodes": int(n),
+        "success_rate": float(np.mean(success)),
+        "game_time_mean": float(np.mean(game_time)), "game_time_std": float(np.std(game_time)),
+        "total_reward_mean": float(np.mean(total_reward)), "total_reward_std": float(np.std(total_reward)),
+        "silence_rate": float(np.mean(silence)), "silence_rate_std": float(np.std(silence)),
+        "destruction_rate": float(np.mean(destroyed)),
+    }
+
+
+def evaluation_targets(n: int, seed: int, center=(4.0, 0.0), radius: float = 8.0) -> Tensor:
+    """(2, n) float64 targets, uniform over the disk, from a fixed seed: every method meets the same targets."""
+    g = torch.Generator().manual_seed(seed)
+    u = torch.rand(2, n, generator=g, dtype=torch.float64)
+    r, th = radius * u[0].sqrt(), 2 * math.pi * u[1]
+    return torch.stack((center[0] + r * torch.cos(th), center[1] + r * torch.sin(th)))
+
+
+def run_episodes(task: TargetReaching, policy: Policy, targets: Tensor, record: int = 0,
+                 on_record: Callable[[int, dict], None] | None = None, trace_every: int = 10,
+                 progress: Callable[[int], None] | None = None) -> Episodes:
+    """Play one episode per target (2, E), `task.num_envs` at a time; the first `record` episodes are traced and
+    handed to on_record(episode_index, episode_trace) as numpy arrays."""
+    E, B = targets.shape[1], task.num_envs
+    out = {k: [] for k in ("success", "game_time", "total_reward", "silence", "destroyed")}
+    limit = task.max_steps * task.step_seconds
+    for start in range(0, E, B):
+        k = min(B, E - start)
+        batch_targets = targets[:, start:start + k].to(task.target)
+        if k < B:  # pad the last batch with copies; their results are dropped
+            batch_targets = torch.cat((batch_targets, batch_targets[:, :1].expand(2, B - k)), dim=1)
+        obs = task.reset(targets=batch_targets)
+        rec_idx = [i for i in range(k) if start + i < record]
+        trace_idx = torch.tensor(rec_idx, device=task.device) if rec_idx else None
+        traces: list[dict] = []
+        ret = torch.zeros(B, dtype=torch.float64, device=task.device)
+        silent = torch.zeros(B, dtype=torch.float64, device=task.device)
+        played_total = torch.zeros(B, dtype=torch.float64, device=task.device)
+        done = torch.zeros(B, dtype=torch.bool, device=task.device)
+        rewards_per_step, head_per_step = [], []
+        while not bool(done[:k].all()):
+            r = task.step(policy(obs), trace=trace_idx, trace_every=trace_every)
+            live = ~done
+            ret += torch.where(live, r.reward.double(), 0.0)
+            played = torch.where(live, r.info["active_substeps"].double(), 0.0)
+            silent += r.info["silence"].double() * played
+            played_total += played
+            if trace_idx is not None:
+                traces.append({**r.info["trace"], "reward": r.reward[trace_idx], "live": live[trace_idx],
+                               "head_distance": r.info["head_distance"][trace_idx]})
+            done |= r.terminated | r.truncated
+            obs = r.obs
+        success = task.reached[:k].cpu().numpy()
+        game_time = torch.where(task.reached, task.game_time, torch.full_like(task.game_time, limit))
+        out["success"].append(success)
+        out["game_time"].append(game_time[:k].double().cpu().numpy())
+        out["total_reward"].append(ret[:k].cpu().numpy())
+        out["silence"].append((silent / played_total.clamp(min=1))[:k].cpu().numpy())
+        out["destroyed"].append(task.destroyed[:k].cpu().numpy())
+        if on_record is not None and traces:
+            for j, env_i in enumerate(rec_idx):
+                on_record(start + env_i, _episode_trace(traces, j, task, batch_targets[:, env_i], success[env_i]))
+        if progress is not None:
+            progress(k)
+    cat = {k: np.concatenate(v) for k, v in out.items()}
+    return Episodes(**cat, target=targets.T.cpu().numpy())
+
+
+def _episode_trace(traces: list[dict], j: int, task: TargetReaching, target: Tensor, success: bool) -> dict:
+    """One traced env's whole episode, cut at its end, as numpy arrays on substep and body timelines."""
+    S, dt = task.substeps, task.snake.cfg.dt
+    steps = [t for t in traces if bool(t["live"][j])]
+    sub = {k: np.concatenate([t[k][:, j].cpu().numpy() for t in steps]) for k in steps[0]
+           if k not in ("node_positions", "body_substep", "reward", "live", "head_distance")}
+    body = np.concatenate([t["node_positions"][:, j].cpu().numpy() for t in steps])
+    body_t = np.concatenate([(i * S + t["body_substep"].cpu().numpy()) * dt for i, t in enumerate(steps)])
+    n = len(steps)
+    return {
+        "substep_time": (np.arange(n * S) + 1) * dt, "body_time": body_t, "node_positions": body,
+        "step_time": (np.arange(n) + 1) * S * dt,
+        "reward": np.array([float(t["reward"][j]) for t in steps]),
+        "head_distance": np.array([float(t["head_distance"][j]) for t in steps]),
+        "target": target.cpu().numpy(), "success": bool(success), "controller": task.controller.name,
+        **sub,
+    }
+
+
+def random_policy(task: TargetReaching, seed: int) -> Policy:
+    """Uniform random actions over the controller's bounds (the paper's 'Random action' row)."""
+    lo, hi = task.controller.action_bounds
+    g = torch.Generator(device=task.device).manual_seed(seed)
+
+    def act(obs: Tensor) -> Tensor:
+        u = torch.rand(obs.shape[0], task.action_dim, generator=g, device=task.device, dtype=task.dtype)
+        return lo + (hi - lo) * u
+
+    return act
+
+
+def actor_policy(actor) -> Policy:
+    """The trained actor's deterministic action (the TanhNormal's mode)."""
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    def act(obs: Tensor) -> Tensor:
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            return actor(TensorDict({"observation": obs}, batch_size=obs.shape[:1]))["action"]
+
+    return act
+
+
+# --- tables ----------------------------------------------------------------------------------------------------
+def aggregate(runs: list[dict]) -> dict:
+    """Mean ± std across runs (seeds) of each metric; runs are `Episodes.metrics()` dicts."""
+    keys = ("success_rate", "game_time_mean", "total_reward_mean", "silence_rate", "destruction_rate")
+    out = {"seeds": len(runs)}
+    for k in keys:
+        vals = [r[k] for r in runs]
+        out[k] = statistics.fmean(vals)
+        out[k + "_seed_std"] = statistics.pstdev(vals) if len(vals) > 1 else 0.0
+    return out
+
+
+def table(rows: list[tuple[str, dict]], first_column: str) -> str:
+    """A Markdown table in the paper's layout. rows: (label, metrics) with either one run's metrics (± over
+    episodes) or `aggregate`d metrics (± across seeds)."""
+    head = f"| {first_column} | Success Rate ↑ | Game Time (s) ↓ | Total Reward ↑ | Silence Rate ↑ |"
+    lines = [head, "|---|---|---|---|---|"]
+    for label, m in rows:
+        if "seeds" in m:
+            sr = f"{m['success_rate']:.2%} ± {m['success_rate_seed_std']:.2%}"
+            gt = f"{m['game_time_mean']:.2f} ± {m['game_time_mean_seed_std']:.2f}"
+            tr = f"{m['total_reward_mean']:.2f} ± {m['total_reward_mean_seed_std']:.2f}"
+            si = f"{m['silence_rate']:.2%} ± {m['silence_rate_seed_std']:.2%}"
+        else:
+            sr = f"{m['success_rate']:.2%}"
+            gt = f"{m['game_time_mean']:.2f} ± {m['game_time_std']:.2f}"
+            tr = f"{m['total_reward_mean']:.2f} ± {m['total_reward_std']:.2f}"
+            si = f"{m['silence_rate']:.2%} ± {m['silence_rate_std']:.2%}"
+        lines.append(f"| {label} | {sr} | {gt} | {tr} | {si} |")
+    return "\n".join(lines) + "\n"
