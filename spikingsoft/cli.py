@@ -32,8 +32,30 @@ def check_group_overrides(argv: list[str], conf: Path = CONF) -> str | None:
     return None
 
 
+def check_output_dir(argv: list[str]) -> str | None:
+    """Hydra creates its run folder before our code runs: test it first (a literal hydra.run.dir / sweep.dir, or
+    ./outputs and ./multirun) so an unwritable folder gets one sentence instead of Hydra's traceback."""
+    import os
+
+    wanted = [a.split("=", 1)[1] for a in argv if a.startswith(("hydra.run.dir=", "hydra.sweep.dir="))]
+    folders = [w for w in wanted if "${" not in w] or (["multirun"] if "-m" in argv or "--multirun" in argv
+                                                       else ["outputs"])
+    for folder in folders:
+        try:
+            os.makedirs(folder, exist_ok=True)
+            probe = Path(folder) / ".write_test"
+            probe.write_text("")
+            probe.unlink()
+        except OSError as e:
+            return (f"the output folder {folder!r} cannot be written ({e.strerror}); choose another with "
+                    "hydra.run.dir=... (or hydra.sweep.dir=... for -m).")
+    return None
+
+
 def guard_argv() -> None:
-    """Exit with the one-sentence error if the command line names an unknown group option."""
-    msg = check_group_overrides(sys.argv[1:])
+    """Exit with a one-sentence error if the command line names an unknown group option or an unwritable folder."""
+    if any(a in ("--help", "-h", "--cfg", "-c", "--info", "--hydra-help") for a in sys.argv[1:]):
+        return
+    msg = check_group_overrides(sys.argv[1:]) or check_output_dir(sys.argv[1:])
     if msg:
         sys.exit(f"error: {msg}")

@@ -1,0 +1,162 @@
+"""Evaluation metrics, tables, the evaluate.py command and the Rerun recordings it writes."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from spikingsoft.config import build_task
+from spikingsoft.evaluation import Episodes, aggregate, evaluation_targets, run_episodes, table
+from spikingsoft.physics import substep
+from spikingsoft.training.ppo import Trainer
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def torque_task(num_envs, time_limit=1.0, limit=0.1):
+    return build_task({"controller": {"name": "torque", "torque_limit": limit}, "snake": {},
+                       "env": {"compile": False, "time_limit": time_limit}, "num_envs": num_envs,
+                       "dtype": "float64"})
+
+
+def test_metrics_of_hand_made_episodes():
+    e = Episodes(success=np.array([True, False, True, False]), game_time=np.array([10.0, 50.0, 20.0, 50.0]),
+                 total_reward=np.array([100.0, -300.0, 50.0, -5100.0]), silence=np.array([0.5, 0.25, 0.0, 0.25]),
+                 destroyed=np.array([False, False, False, True]))
+    m = e.metrics()
+    assert m["success_rate"] == 0.5 and m["destruction_rate"] == 0.25
+    assert m["game_time_mean"] == 32.5 and m["game_time_std"] == pytest.approx(np.std([10, 50, 20, 50]))
+    assert m["total_reward_mean"] == pytest.approx(-1312.5) and m["silence_rate"] == 0.25
+
+
+def test_aggregate_and_table_layout():
+    a = {"success_rate": 0.8, "game_time_mean": 20.0, "total_reward_mean": -800.0, "silence_rate": 0.3,
+         "destruction_rate": 0.0}
+    b = {"success_rate": 0.9, "game_time_mean": 18.0, "total_reward_mean": -900.0, "silence_rate": 0.2,
+         "destruction_rate": 0.1}
+    agg = aggregate([a, b])
+    assert agg["seeds"] == 2 and agg["success_rate"] == pytest.approx(0.85)
+    assert agg["success_rate_seed_std"] == pytest.approx(0.05)
+    md = table([("SpikingSoft controller with PPO", agg)], "Algorithm")
+    assert md.splitlines()[0] == "| Algorithm | Success Rate ↑ | Game Time (s) ↓ | Total Reward ↑ | Silence Rate ↑ |"
+    assert md.splitlines()[2] == ("| SpikingSoft controller with PPO | 85.00% ± 5.00% | 19.00 ± 1.00 | "
+                                  "-850.00 ± 50.00 | 25.00% ± 5.00% |")
+
+
+def test_episode_metrics_on_scripted_episodes():
+    """Three envs with known outcomes: touched mid-step, destroyed, silent until the limit."""
+    task = torque_task(3, time_limit=1.0, limit=50.0)
+    gamma = torch.tensor([0.1, -0.1, 0.1], dtype=torch.float64)
+    s = task.snake.initial_state(1)
+    heads = [s.x[:2, 0, 0].clone()]
+    for _ in range(task.substeps):
+        s = substep(s, task.snake.params, gamma[:, None])
+        heads.append(s.x[:2, 0, 0].clone())
+    heads = torch.stack(heads)
+    direction = (heads[-1] - heads[0]) / (heads[-1] - heads[0]).norm()
+    touch_target = heads[0] + direction * 0.27
+    k_star = int(torch.nonzero((heads - touch_target).norm(dim=1) < 0.25)[0])
+    far = torch.tensor([9.0, 0.0], dtype=torch.float64)
+    targets = torch.stack((touch_target, far, far), dim=1)
+    actions = torch.stack((gamma, torch.tensor([50.0, -50.0, 50.0], dtype=torch.float64), torch.zeros(3,
+                                                                                                     dtype=torch.float64)))
+    eps = run_episodes(task, lambda obs: actions, targets)
+    assert eps.success.tolist() == [True, False, False]
+    assert eps.destroyed.tolist() == [False, True, False]
+    assert eps.game_time[0] == pytest.approx(k_star * 1e-3) and eps.game_time[1:].tolist() == [1.0, 1.0]
+    assert eps.silence[2] == 1.0 and eps.silence[0] == 0.0  # zero torque everywhere / never zero
+    assert eps.total_reward[1] < -5000
+    # the idle snake lies still: two steps of -l² with l = 9
+    assert eps.total_reward[2] == pytest.approx(-2 * 81.0, rel=1e-6)
+
+
+def test_evaluation_targets_are_fixed_and_fill_the_disk():
+    a, b = evaluation_targets(1000, 2024), evaluation_targets(1000, 2024)
+    assert torch.equal(a, b) and not torch.equal(a, evaluation_targets(1000, 7))
+    r = (a - torch.tensor([[4.0], [0.0]], dtype=torch.float64)).norm(dim=0)
+    assert r.max() <= 8.0 and 0.2 < (r < 4).double().mean() < 0.3
+
+
+def evaluate(args, timeout=300):
+    return subprocess.run([sys.executable, "evaluate.py", *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+FAST = ["env.compile=false", "env.control_hz=20", "env.time_limit=0.3", "threads=1"]
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("run")
+    cfg = {"controller": {"name": "dts"}, "snake": {"segments": 3, "nodes": 3},
+           "env": {"compile": False, "control_hz": 20.0},
+           "ppo": {"total_frames": 16, "steps_per_env": 4, "time_limit": 0.3, "epochs": 1, "minibatch_size": 8},
+           "num_envs": 4, "dtype": "float32", "seed": 0}
+    Trainer(cfg, d).train(progress=False)
+    return d
+
+
+def test_evaluate_checkpoint_writes_table_metrics_and_recording(trained_run, tmp_path):
+    out = tmp_path / "eval"
+    r = evaluate([f"checkpoint={trained_run}", "episodes=3", "batch=2", "record=2", *FAST, f"hydra.run.dir={out}"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "| SpikingSoft controller with PPO |" in r.stdout
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["runs"][0]["metrics"]["episodes"] == 3 and m["runs"][0]["controller"] == "dts"
+    assert (out / "table.md").read_text().startswith("| Algorithm |")
+    rows = (out / "episodes_dts_3x3_seed0.csv").read_text().splitlines()
+    assert len(rows) == 4
+    # the recording: one recording per episode, whole episodes in columns
+    from rerun.chunk import RrdReader
+
+    rrd = RrdReader(out / "recording_dts_3x3_seed0.rrd")
+    recs = rrd.recordings()
+    assert [s.recording_id for s in recs] == ["dts_3x3_seed0_episode_00000", "dts_3x3_seed0_episode_00001"]
+    assert rrd.blueprints()
+    store = rrd.store(store=recs[0])
+    paths = set(store.schema().entity_paths())
+    assert {"/world/snake/body", "/world/snake/nodes", "/world/snake/head_path", "/world/target",
+            "/signals/membrane", "/signals/u_n", "/signals/u_p", "/signals/spikes", "/signals/torque",
+            "/signals/head_distance", "/signals/reward"} <= paths
+    counts = {}
+    for ch in store.stream().to_chunks():
+        if not ch.is_static:
+            counts[ch.entity_path] = counts.get(ch.entity_path, 0) + ch.num_rows
+    # 0.3 s at 20 Hz = 6 steps of 50 substeps unless it ended earlier: substeps and steps must agree
+    steps = counts["/signals/reward"]
+    assert 1 <= steps <= 6
+    assert counts["/signals/membrane"] == steps * 50 == counts["/signals/torque"]
+    assert counts["/world/snake/body"] == steps * 5  # record_every = 10 substeps
+
+
+def test_random_policy_without_checkpoint(tmp_path):
+    r = evaluate(["policy=random", "controller=cpg", "episodes=2", *FAST, f"hydra.run.dir={tmp_path}"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "| Random action |" in r.stdout
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["runs"][0]["policy"] == "random" and m["runs"][0]["controller"] == "cpg"
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [(["checkpoint=/nonexistent/run"], "no checkpoint at '/nonexistent/run'"),
+     (["policy=random", "episodes=0"], "episodes=0 is not valid"),
+     (["policy=random", "episodes=2", "record=3"], "record=3 is not valid: it must lie between 0 and episodes=2"),
+     (["policy=random", "hydra.run.dir=/proc/spikingsoft_eval"], "cannot be written"),
+     ([], "checkpoint is missing"),
+     (["policy=best"], "policy='best' is not valid; accepted: trained, random.")],
+)
+def test_evaluate_errors_are_one_sentence(args, needle):
+    r = evaluate(args)
+    assert r.returncode != 0
+    assert needle in r.stderr and "Traceback" not in r.stderr, r.stderr[-2000:]
+
+
+def test_unreadable_checkpoint(tmp_path):
+    (tmp_path / "checkpoint.pt").write_text("garbage")
+    r = evaluate([f"checkpoint={tmp_path}"])
+    assert r.returncode != 0 and "cannot be read" in r.stderr and "Traceback" not in r.stderr

@@ -1,0 +1,33 @@
+"""A short PPO run on the 3x3 dts env improves the deterministic policy over the untrained one."""
+
+import torch
+
+from spikingsoft.config import build_task
+from spikingsoft.evaluation import actor_policy, evaluation_targets, run_episodes
+from spikingsoft.training.ppo import Trainer
+
+CFG = {
+    "controller": {"name": "dts"}, "snake": {"segments": 3, "nodes": 3},
+    "env": {"compile": True},
+    "ppo": {"total_frames": 64 * 16 * 40, "steps_per_env": 16, "time_limit": 15.0, "epochs": 10,
+            "minibatch_size": 256, "checkpoint_every": 100, "lr": 1e-3},
+    "num_envs": 64, "dtype": "float32", "device": "cpu", "seed": 0,
+}
+
+
+def score(trainer: Trainer, targets) -> dict:
+    task = build_task({**CFG, "env": {"compile": True, "time_limit": 15.0}}, num_envs=64, seed=5)
+    eps = run_episodes(task, actor_policy(trainer.actor), targets)
+    return eps.metrics()
+
+
+def test_short_training_improves_reward(tmp_path):
+    torch.set_num_threads(2)
+    trainer = Trainer(CFG, tmp_path)
+    targets = evaluation_targets(64, seed=11)
+    before = score(trainer, targets)
+    trainer.train(progress=False)
+    after = score(trainer, targets)
+    print("before", before, "\nafter", after)
+    gain = after["total_reward_mean"] - before["total_reward_mean"]
+    assert gain > 0.2 * abs(before["total_reward_mean"]), (before, after)
