@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo sim-demo test bench clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -18,7 +18,13 @@ $(STAMP): $(BIN)/python pyproject.toml
 
 setup: $(STAMP)
 
+# The whole path at a small size: a short dts 3x3 training, an evaluation of 16 episodes (50 s each), a recording.
 demo: setup
+	$(BIN)/python train.py ppo=smoke hydra.run.dir=outputs/demo/train
+	$(BIN)/python evaluate.py checkpoint=outputs/demo/train episodes=16 batch=16 record=2 hydra.run.dir=outputs/demo/eval
+	@echo "demo artefacts: outputs/demo/train (checkpoint.pt, training_curves.png, logs/), outputs/demo/eval (table.md, metrics.json, recording_*.rrd)"
+
+sim-demo: setup
 	$(BIN)/python -m spikingsoft.physics.demo
 
 test: setup

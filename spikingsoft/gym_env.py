@@ -25,23 +25,25 @@ from .config import build_task
 ENV_ID = "SpikingSoft/Snake-v0"
 
 
-def _yaml(group: str, name: str) -> dict:
+def compose_config(controller: str, snake: str) -> dict:
+    """The project's Hydra config for a controller and snake size, as a plain dict (names checked first)."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
     from omegaconf import OmegaConf
 
-    from .cli import choices
+    from .cli import check_group_overrides
     from .errors import ConfigError
 
-    if name not in choices(group):
-        raise ConfigError(f"{group}={name!r} is not a known {group}; accepted: {', '.join(choices(group))}.")
-    node = OmegaConf.load(CONF / group / f"{name}.yaml")
-    d = OmegaConf.to_container(node)
-    base = d.pop("defaults", [])
-    out: dict = {}
-    for b in base:
-        if b != "_self_":
-            out.update(OmegaConf.to_container(OmegaConf.load(CONF / group / f"{b}.yaml")))
-    out.update(d)
-    return out
+    overrides = [f"controller={controller}", f"snake={snake}"]
+    msg = check_group_overrides(overrides)
+    if msg:
+        raise ConfigError(msg)
+    if GlobalHydra.instance().is_initialized():  # inside a Hydra app: compose with its search path
+        cfg = compose(config_name="config", overrides=overrides)
+    else:
+        with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+            cfg = compose(config_name="config", overrides=overrides)
+    return OmegaConf.to_container(cfg, resolve=False)
 
 
 class SnakeVectorEnv(VectorEnv):
@@ -51,10 +53,11 @@ class SnakeVectorEnv(VectorEnv):
                  dtype: str = "float32", device: str = "cpu", compile: bool = False,
                  controller_params: dict | None = None, snake_params: dict | None = None,
                  env_params: dict | None = None):
+        base = compose_config(controller, snake)
         cfg = {
-            "controller": {**_yaml("controller", controller), **(controller_params or {})},
-            "snake": {**_yaml("snake", snake), **(snake_params or {})},
-            "env": {**_yaml("env", "default"), **(env_params or {}), "compile": compile},
+            "controller": {**base["controller"], **(controller_params or {})},
+            "snake": {**base["snake"], **(snake_params or {})},
+            "env": {**base["env"], **(env_params or {}), "compile": compile},
             "num_envs": num_envs, "dtype": dtype, "device": device, "seed": seed,
         }
         self.task = build_task(cfg)

@@ -52,5 +52,5 @@ def test_same_step_autoreset_keeps_final_obs():
 
 
 def test_bad_name_is_refused():
-    with pytest.raises(ConfigError, match="controller='lif' is not a known controller"):
+    with pytest.raises(ConfigError, match="controller=lif is not a known controller; accepted: cpg, dts, torque"):
         make(controller="lif")

@@ -8,6 +8,7 @@ it checkpointed again) are dropped, so every curve stays single-valued.
 from __future__ import annotations
 
 import math
+import shutil
 from pathlib import Path
 
 from torchrl.record.loggers import CSVLogger, TensorboardLogger
@@ -19,8 +20,11 @@ class RunLogger:
     def __init__(self, run_dir: str | Path, first_iteration: int = 0):
         self.dir = Path(run_dir) / "logs"
         self.csv_dir = self.dir / "csv" / "scalars"
-        if first_iteration > 0:
-            truncate(self.csv_dir, first_iteration)
+        # a fresh run in a reused folder starts its curves from scratch; a resumed one keeps those up to its
+        # checkpoint
+        truncate(self.csv_dir, first_iteration)
+        if first_iteration == 0:
+            shutil.rmtree(self.dir / "tensorboard", ignore_errors=True)
         self.csv = CSVLogger("csv", log_dir=str(self.dir))
         self.tb = TensorboardLogger("tensorboard", log_dir=str(self.dir))
 
