@@ -2,25 +2,14 @@
 env steps/s.    python drive.py controller=cpg snake=5x3 steps=6 num_envs=64
 """
 
-import sys
-
-import hydra
-from omegaconf import DictConfig
-
-from spikingsoft.cli import guard_argv
-from spikingsoft.errors import ConfigError
+from spikingsoft.cli import hydra_entry
 
 
-@hydra.main(config_path="conf", config_name="drive", version_base="1.3")
-def main(cfg: DictConfig) -> None:
+def run(cfg, output_dir):
     from spikingsoft.drive import drive
 
-    try:
-        drive(cfg)
-    except ConfigError as e:
-        sys.exit(f"error: {e}")
+    drive(cfg)
 
 
 if __name__ == "__main__":
-    guard_argv()
-    main()
+    hydra_entry("drive", run)

@@ -4,27 +4,14 @@ Several runs: checkpoint=MULTIRUN_DIR or checkpoint=[a,b,c] (mean ± std across 
 random actions: python evaluate.py policy=random controller=torque
 """
 
-import sys
-from pathlib import Path
-
-import hydra
-from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig
-
-from spikingsoft.cli import guard_argv
-from spikingsoft.errors import ConfigError
+from spikingsoft.cli import hydra_entry
 
 
-@hydra.main(config_path="conf", config_name="evaluate", version_base="1.3")
-def main(cfg: DictConfig) -> None:
-    from spikingsoft.evaluate_cmd import main as run
+def run(cfg, output_dir):
+    from spikingsoft.evaluate_cmd import main
 
-    try:
-        run(cfg, Path(HydraConfig.get().runtime.output_dir))
-    except ConfigError as e:
-        sys.exit(f"error: {e}")
+    main(cfg, output_dir)
 
 
 if __name__ == "__main__":
-    guard_argv()
-    main()
+    hydra_entry("evaluate", run)

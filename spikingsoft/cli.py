@@ -59,3 +59,24 @@ def guard_argv() -> None:
     msg = check_group_overrides(sys.argv[1:]) or check_output_dir(sys.argv[1:])
     if msg:
         sys.exit(f"error: {msg}")
+
+
+def hydra_entry(config_name: str, run) -> None:
+    """Run `run(cfg, output_dir)` under Hydra with the project's configs; a ConfigError exits with its sentence.
+
+    The thin entry points (train.py, evaluate.py, drive.py) are this call.
+    """
+    import hydra
+    from hydra.core.hydra_config import HydraConfig
+
+    from .errors import ConfigError
+
+    @hydra.main(config_path=str(CONF), config_name=config_name, version_base="1.3")
+    def main(cfg) -> None:
+        try:
+            run(cfg, Path(HydraConfig.get().runtime.output_dir))
+        except ConfigError as e:
+            sys.exit(f"error: {e}")
+
+    guard_argv()
+    main()

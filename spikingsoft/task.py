@@ -17,7 +17,7 @@ one at the touch (or its last sound state), and the others carry on untouched.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import torch
@@ -25,6 +25,7 @@ from torch import Tensor
 
 from .controllers import Controller
 from .errors import ConfigError
+from .settings import from_dict
 from .physics import RodState, Snake, SnakeConfig, is_destroyed, substep
 from .physics.compiled import maybe_compiled
 from .physics.stepper import SimParams
@@ -59,17 +60,8 @@ class TaskConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "TaskConfig":
-        """Build from a plain dict (lists become tuples); unknown keys are refused by name."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ConfigError(f"unknown env setting(s) {unknown}; accepted: {sorted(known)}.")
-        return cls(**{k: _tuples(v) for k, v in d.items()})
-
-
-def _tuples(v):
-    """Nested lists -> nested tuples (configs arrive as lists, frozen dataclasses want tuples)."""
-    return tuple(_tuples(x) for x in v) if isinstance(v, (list, tuple)) else v
+        """Build from a plain dict; unknown keys are refused by name."""
+        return from_dict(cls, d, "env")
 
 
 class LoopState(NamedTuple):

@@ -86,7 +86,7 @@ def test_cpg_oscillates_with_equal_tonic_inputs():
     [("lif", {}, "unknown controller 'lif'; accepted: dts, torque, cpg"),
      ("dts", {"tau": 1e-4}, r"controller\.tau=0\.0001"),
      ("dts", {"bound": -1.0}, r"controller\.bound=-1\.0"),
-     ("dts", {"thresholds": 2}, r"unknown setting\(s\) \['thresholds'\]"),
+     ("dts", {"thresholds": 2}, r"unknown controller=dts setting\(s\) \[.thresholds.\]"),
      ("torque", {"torque_limit": 0.0}, r"controller\.torque_limit=0\.0")],
 )
 def test_bad_controller_config(name, params, needle):

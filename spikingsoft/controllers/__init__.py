@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from ..errors import ConfigError
+from ..settings import from_dict
 from .base import Controller
 from .cpg import CPGController
 from .dts import DTSController
@@ -15,14 +16,7 @@ def make_controller(name: str, segments: int, dt: float, **params) -> Controller
     """Build a controller by name; unknown names and settings are refused in one sentence."""
     if name not in CONTROLLERS:
         raise ConfigError(f"unknown controller {name!r}; accepted: {', '.join(CONTROLLERS)}.")
-    cls = CONTROLLERS[name]
-    from dataclasses import fields
-
-    known = {f.name for f in fields(cls)} - {"segments", "dt"}
-    unknown = sorted(set(params) - known)
-    if unknown:
-        raise ConfigError(f"unknown setting(s) {unknown} for controller {name!r}; accepted: {sorted(known)}.")
-    return cls(segments=segments, dt=dt, **params)
+    return from_dict(CONTROLLERS[name], params, f"controller={name}", segments=segments, dt=dt)
 
 
 __all__ = ["CONTROLLERS", "CPGController", "Controller", "DTSController", "TorqueController", "make_controller"]

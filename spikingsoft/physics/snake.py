@@ -8,12 +8,13 @@ body along -x (PyElastica direction (-1,0,0), normal (0,0,1)). Segment s is elem
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass
 
 import torch
 from torch import Tensor
 
 from ..errors import ConfigError
+from ..settings import from_dict
 from .damping import damping_factors
 from .forcing import gravity, torque_placement
 from .friction import FrictionPlane
@@ -79,12 +80,7 @@ class SnakeConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "SnakeConfig":
         """Build from a plain dict (e.g. a Hydra node); unknown keys are refused by name."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known - {"name"})
-        if unknown:
-            raise ConfigError(f"unknown snake setting(s) {unknown}; accepted: {sorted(known)}.")
-        kw = {k: (tuple(v) if isinstance(v, (list, tuple)) else v) for k, v in d.items() if k in known}
-        return cls(**kw)
+        return from_dict(cls, d, "snake", ignore=("name",))
 
     @property
     def n_elements(self) -> int:

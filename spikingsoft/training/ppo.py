@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -25,6 +25,7 @@ from torchrl.objectives.value import GAE
 from ..config import build_task, to_dict
 from ..env import SnakeEnv
 from ..errors import ConfigError
+from ..settings import from_dict
 from . import checkpoint as ckpt_io
 from .networks import make_actor_critic
 
@@ -53,12 +54,7 @@ class PPOConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "PPOConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ConfigError(f"unknown ppo setting(s) {unknown}; accepted: {sorted(known)}.")
-        d = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()}
-        c = cls(**d)
+        c = from_dict(cls, d, "ppo")
         for k in ("total_frames", "steps_per_env", "epochs", "minibatch_size", "checkpoint_every"):
             v = getattr(c, k)
             if not (isinstance(v, int) and v >= 1):

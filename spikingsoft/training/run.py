@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from ..config import set_threads, to_dict
 from ..errors import ConfigError
@@ -27,22 +27,12 @@ def explicit_overrides() -> dict[str, str]:
     return out
 
 
-def output_dir(cfg: DictConfig) -> Path:
-    try:
-        from hydra.core.hydra_config import HydraConfig
-
-        return Path(HydraConfig.get().runtime.output_dir)
-    except Exception:
-        return Path(OmegaConf.select(cfg, "run_dir", default="outputs/run"))
-
-
-def main(cfg: DictConfig, progress: bool = True) -> Path:
+def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
     """Train as configured (or continue `resume`); returns the run folder."""
     from .ppo import Trainer
 
     c = to_dict(cfg)
     resume = c.pop("resume", None)
-    c.pop("run_dir", None)
     if resume:
         ck = ckpt_io.load(resume)
         over = explicit_overrides()
@@ -61,7 +51,7 @@ def main(cfg: DictConfig, progress: bool = True) -> Path:
         trainer = Trainer(run_cfg, run_dir, resume=ck)
         print(f"resuming {run_dir} at iteration {trainer.iteration} ({trainer.frames} frames)")
     else:
-        run_dir = output_dir(cfg)
+        run_dir = Path(output_dir)
         set_threads(c)
         trainer = Trainer(c, run_dir)
     trainer.train(progress=progress)
