@@ -4,8 +4,8 @@ Entities, on the `sim_time` timeline (seconds):
 
 | entity | archetype | rate |
 |---|---|---|
-| `world/snake/body` | LineStrips3D: the centreline | every `trace_every` substeps |
-| `world/snake/nodes` | Points3D with the rod's radius | same |
+| `world/snake/body` | LineStrips3D: the centreline, drawn with the rod's radius | every `trace_every` substeps |
+| `world/snake/nodes` | Points3D, small markers on the body | same |
 | `world/snake/head_path` | LineStrips3D: the head's path so far | same |
 | `world/target` | Ellipsoids3D, the target's radius (static) | |
 | `signals/membrane`, `signals/u_n`, `signals/u_p` (dts) | Scalars, one series per segment | every substep |
@@ -33,6 +33,9 @@ import numpy as np
 
 APP_ID = "spikingsoft"
 SNAKE_RADIUS = 0.25
+"""The rod's radius, m: the body is drawn this thick, the target this size."""
+NODE_MARKER = 0.08
+"""Radius of the node markers, m (smaller than the rod, so the body stays visible)."""
 
 
 def _blueprint(rrb, controller: str):
@@ -53,7 +56,10 @@ def _blueprint(rrb, controller: str):
         else:
             views.append(rrb.TimeSeriesView(name=name, origin=s))
     return rrb.Blueprint(
-        rrb.Horizontal(rrb.Spatial3DView(name="snake", origin="world"), rrb.Vertical(*views), column_shares=[3, 2]),
+        rrb.Horizontal(
+            rrb.Spatial3DView(name="snake", origin="world", eye_controls=rrb.EyeControls3D(
+                position=[4.0, -11.0, 11.0], look_target=[4.0, 0.0, 0.0], eye_up=[0.0, 0.0, 1.0])),
+            rrb.Vertical(*views), column_shares=[3, 2]),
         collapse_panels=True,
     )
 
@@ -70,10 +76,12 @@ def write_episode(path: str | Path, ep: dict, recording_id: str) -> None:
     t_body = rr.TimeColumn("sim_time", duration=ep["body_time"])
     x = ep["node_positions"]  # (T, N+1, 3)
     T, n_nodes = x.shape[:2]
+    rec.log("world/snake/body", rr.LineStrips3D.from_fields(radii=[SNAKE_RADIUS], colors=[[90, 110, 220]]),
+            static=True)
     rec.send_columns("world/snake/body", indexes=[t_body], columns=rr.LineStrips3D.columns(strips=list(x)))
     rec.send_columns("world/snake/nodes", indexes=[t_body],
                      columns=rr.Points3D.columns(positions=x.reshape(-1, 3),
-                                                 radii=np.full(T * n_nodes, SNAKE_RADIUS)).partition(
+                                                 radii=np.full(T * n_nodes, NODE_MARKER)).partition(
                          np.full(T, n_nodes)))
     head = x[:, 0]
     rec.send_columns("world/snake/head_path", indexes=[t_body],

@@ -215,7 +215,7 @@ class TargetReaching:
             action = torch.nan_to_num(action, nan=0.0)  # a NaN action must not reach the physics
         self.prep = prep = self.controller.prepare(action)
         zero = torch.zeros(self.num_envs, dtype=self.dtype, device=self.device)
-        ls = LoopState(self.rod, self.ctrl, self.destroyed, self.reached, zero, zero, self.torque)
+        ls = LoopState(self.rod, self.ctrl, self.destroyed, self.reached, zero, zero.clone(), self.torque)
         sim, snake, ctrl, r = self.snake.params, self.snake, self.controller, self.cfg.success_radius
         reached_before = self.reached
         tr: dict[str, list[Tensor]] | None = {} if trace is not None else None

@@ -1,4 +1,4 @@
-"""The DTS neuron (equation (2), Algorithm 1) and the paper's examples: Fig. 3 (sine input) and Fig. 2 (car on a spring)."""
+"""The DTS neuron (equation (2), Algorithm 1) and the paper's examples: Fig. 3 (sine input), Fig. 2 (car, spring)."""
 
 import math
 import subprocess
@@ -47,7 +47,8 @@ def test_figure3_inputs():
     assert t[1000].item() == pytest.approx(1.0) and t[1] - t[0] == pytest.approx(FIG3_DT)
     assert q.abs().max().item() == pytest.approx(1.0, abs=1e-5)
     assert (FIG3_DT / FIG3_TAU) * FIG3_C_Q == pytest.approx(0.1)  # weighted input 0.1·q: the thresholds' scale
-    for sl, lo, hi in ((slice(0, 1000), -0.1, 0.1), (slice(1000, 1500), 0.025, 0.125), (slice(1500, 2000), -0.125, -0.025)):
+    phases = ((slice(0, 1000), -0.1, 0.1), (slice(1000, 1500), 0.025, 0.125), (slice(1500, 2000), -0.125, -0.025))
+    for sl, lo, hi in phases:
         assert (u_n[sl] == lo).all() and (u_p[sl] == hi).all()
 
 
@@ -147,3 +148,16 @@ def test_figures_cli_writes_pngs(tmp_path):
         assert str(path) in done.stdout
         data = path.read_bytes()
         assert len(data) > 10_000 and data[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_simulate_schedule_against_batched_inputs():
+    """A per-step threshold schedule (T,) applies per step to every trajectory of a batched input (T, K)."""
+    T = 3
+    q = torch.tensor([[1.0, -1.0], [1.0, -1.0], [1.0, -1.0]], dtype=torch.float64)  # (T=3, K=2)
+    u_n = torch.tensor([-0.5, 0.5, -0.5], dtype=torch.float64)
+    u_p = torch.tensor([0.5, 0.7, 0.5], dtype=torch.float64)
+    u, o = simulate(q, u_n, u_p, c_q=10.0, tau=0.1, dt=0.01)  # weighted input = ±1 each step
+    # step 0: u = ±1 -> spikes -1 / +1; step 1: reset -> u = ±1, now 1 > 0.7 -> -1 and -1 < 0.5 -> +1
+    assert o.tolist() == [[-1.0, 1.0], [-1.0, 1.0], [-1.0, 1.0]]
+    with pytest.raises(ValueError, match="u_n must be 0-d or a schedule of 3 steps"):
+        simulate(q, torch.zeros(T + 1), 0.5, 10.0, 0.1, 0.01)

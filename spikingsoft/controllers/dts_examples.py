@@ -108,16 +108,17 @@ class MassSpringDamper:
         return u * self.tau / (self.dt * self.c_q)
 
     def dead_zone(self, u_p: float) -> float:
-        """Symmetric thresholds ±u_p (case c: 0.0025): |q| < u_p/C_q never fires, u's steady state C_q·q stays inside."""
+        """Thresholds ±u_p (case c: 0.0025): |q| < u_p/C_q never fires (u's steady state C_q·q stays inside), m."""
         return u_p / self.c_q
 
 
 FIG2 = MassSpringDamper()
 """Parameters chosen for Fig. 2: m = 1 kg, k = 3 N/m, d = 2.5 N·s/m, C_q = 10 /m, C_t = 200 N, τ = 0.5 s, dt = 1 ms.
 
-Found by a numerical search over k/m ∈ [0.1, 100] /s², d/m ∈ [0.03, 8] /s, C_t·C_q/m ∈ [30, 12000], τ ∈ [0.01, 5] s
-(throw-away scripts, not in the package). With them both threshold cases settle within ~15 s, from rest or from
-far out, onto a self-sustained oscillation of ~0.2 s period (170-200 steps, not a chattering fixed point):
+Found by a numerical search over k/m ∈ [0.1, 100] /s², d/m ∈ [0.03, 8] /s, C_t·C_q/m ∈ [30, 12000] and
+τ ∈ [0.01, 5] s (throw-away scripts, not in the package). With them both threshold cases settle within ~15 s,
+from rest or from far out, onto a self-sustained oscillation of ~0.2 s period (165-200 steps, not a chattering
+fixed point):
   case b  around q ≈ -1.32 m, straddling reset_position(u_p) = -1.25 m, half peak-to-peak ≈ 0.13 m;
   case c  around q = 0, half peak-to-peak ≈ 0.04 m (≈ 160 dead zones; inside the rate-coded range |q| < 0.125 m).
 The attractor is a thin band, not one curve. The loop locks onto one of many neighbouring spike patterns
@@ -126,9 +127,10 @@ the next), so over 200 random initial states (`cycle_stats` over 20-30 s) the la
   case b  amplitude 0.125-0.134 m (median 0.133, -6 %/+0.3 %), period 0.192-0.200 s (median 0.197, ±2 %);
   case c  amplitude 0.033-0.046 m (median 0.040, -17 %/+15 %), period 0.166-0.174 s (median 0.171, -3 %/+2 %);
 against amplitudes of 0.09-1.1 m (b) and 0.033-0.19 m (c) at 0.5-2.5 s. No parameters in the searched range
-narrowed case c's amplitude band below about ±7 %; low damping widened it. Case b needs C_t > k·|reset_position(u_p)|
-(else a stable equilibrium at q = -C_t/k, with o = -1 on every step, absorbs everything); C_t·dt/d sets the
-amplitude scale. Case c also keeps the rest state (|q| inside the dead zone, small q̇) as a second, trivial attractor.
+narrowed case c's amplitude band below about ±7 %; lower damping widened it. Case b needs
+C_t > k·|reset_position(u_p)|, else a stable equilibrium at q = -C_t/k (o = -1 on every step) absorbs everything;
+C_t·dt/d sets the amplitude scale. Case c also keeps the rest state (|q| inside the dead zone, small q̇) as a
+second, trivial attractor.
 """
 
 FIG2_CASES: dict[str, tuple[float, float]] = {"b": (-0.1, -0.025), "c": (-0.0025, 0.0025)}

@@ -29,14 +29,28 @@ def thresholds(mu: Tensor, sigma: Tensor) -> tuple[Tensor, Tensor]:
     return mu - sigma.abs(), mu + sigma.abs()
 
 
-def simulate(q: Tensor, u_n: Tensor, u_p: Tensor, c_q: float, tau: float, dt: float) -> tuple[Tensor, Tensor]:
-    """Run a neuron over an input sequence q (T, ...), thresholds broadcastable to q; returns u, o of q's shape."""
+def simulate(q: Tensor, u_n: Tensor | float, u_p: Tensor | float, c_q: float, tau: float, dt: float
+             ) -> tuple[Tensor, Tensor]:
+    """Run a neuron from rest (u = 0, o = 0) over an input sequence q (T, ...).
+
+    u_n, u_p: a constant (0-d) or a per-step schedule whose first dimension is time (T, ...), broadcastable to q.
+    Returns u and o of q's shape.
+    """
+    u_n, u_p = torch.as_tensor(u_n, dtype=q.dtype), torch.as_tensor(u_p, dtype=q.dtype)
+    for name, th in (("u_n", u_n), ("u_p", u_p)):
+        if th.ndim and th.shape[0] != q.shape[0]:
+            raise ValueError(f"{name} must be 0-d or a schedule of {q.shape[0]} steps, got shape {tuple(th.shape)}")
     u = torch.zeros_like(q[0])
     o = torch.zeros_like(q[0])
     us, os_ = [], []
     for k in range(q.shape[0]):
-        u, o = dts_step(u, o, q[k], u_n[k] if u_n.ndim == q.ndim else u_n, u_p[k] if u_p.ndim == q.ndim else u_p,
-                        c_q, dt / tau)
+        lo = u_n[k] if u_n.ndim else u_n
+        hi = u_p[k] if u_p.ndim else u_p
+        if lo.ndim and lo.ndim < u.ndim:  # a per-step threshold (T,) against batched inputs (T, K)
+            lo = lo.reshape(*lo.shape, *([1] * (u.ndim - lo.ndim)))
+        if hi.ndim and hi.ndim < u.ndim:
+            hi = hi.reshape(*hi.shape, *([1] * (u.ndim - hi.ndim)))
+        u, o = dts_step(u, o, q[k], lo, hi, c_q, dt / tau)
         us.append(u)
         os_.append(o)
     return torch.stack(us), torch.stack(os_)
