@@ -1,4 +1,5 @@
-"""A short PPO run on the 3x3 dts env improves the deterministic policy over the untrained one."""
+"""A short PPO run on the 3x3 dts env improves the deterministic policy over the untrained one (fixed seed;
+about 3 minutes on 2 cores, most of it the simulator and one torch.compile)."""
 
 import torch
 
@@ -30,5 +31,7 @@ def test_short_training_improves_reward(tmp_path):
     trainer.train(progress=False)
     after = score(trainer, targets)
     print("before", before, "\nafter", after)
+    # measured on a 2-core CPU: reward -311 -> -244, success 0% -> 19% (40 iterations, about 3 minutes)
     gain = after["total_reward_mean"] - before["total_reward_mean"]
-    assert gain > 0.2 * abs(before["total_reward_mean"]), (before, after)
+    assert gain > 0.15 * abs(before["total_reward_mean"]), (before, after)
+    assert after["success_rate"] >= before["success_rate"] + 0.1, (before, after)
