@@ -37,12 +37,15 @@ def time_torch(batch: int, dtype: torch.dtype, compile: bool, seconds: float, re
     from spikingsoft.physics.compiled import maybe_compiled
 
     snake = Snake(SnakeConfig(), dtype=dtype)
+    torch._dynamo.reset()  # each configuration compiles for its own batch size, as a training run would
     step = maybe_compiled(enable=compile)
     state = snake.initial_state(batch)
     gamma = torch.tensor([0.1, -0.1, 0.1], dtype=dtype)[:, None].expand(3, batch).contiguous()
     destroyed = torch.zeros(batch, dtype=torch.bool)
+    t0 = time.perf_counter()
     for _ in range(3):  # compile / warm-up
         state, destroyed = step(state, snake.params, gamma, destroyed)
+    time_torch.warmup_s = time.perf_counter() - t0
     rates = []
     for _ in range(reps):
         n, t0 = 0, time.perf_counter()
@@ -72,7 +75,8 @@ def main() -> None:
         for b in args.batch:
             rate = time_torch(b, getattr(torch, dt), not args.no_compile, args.seconds)
             name = f"spikingsoft B={b} {dt}"
-            print(f"{name:<40} {rate:>12.3g} rod-substeps/s {rate / ref:6.1f}x", flush=True)
+            print(f"{name:<40} {rate:>12.3g} rod-substeps/s {rate / ref:6.1f}x   (warm-up {time_torch.warmup_s:.0f} s)",
+                  flush=True)
             if rate > best:
                 best, best_name = rate, name
     print(f"best: {best_name}")
