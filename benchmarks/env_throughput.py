@@ -38,6 +38,7 @@ def main() -> None:
     bare = time_torch(B, dtype, not args.no_compile, seconds=2.0) / 500
     print(f"bare simulator, B={B} {args.dtype}: {bare:.1f} env-step equivalents/s")
     for name in args.controllers:
+        torch._dynamo.reset()  # one controller per process in a real run; shared compiled code would mix their guards
         cfg = {"controller": {"name": name}, "snake": {}, "env": {"compile": not args.no_compile},
                "num_envs": B, "dtype": args.dtype}
         task = build_task(cfg)
