@@ -32,6 +32,30 @@ def check_group_overrides(argv: list[str], conf: Path = CONF) -> str | None:
     return None
 
 
+LAUNCHER_PLUGINS = {  # hydra/launcher choice -> (plugin module, how to install it)
+    "local": ("hydra_plugins.hydra_joblib_launcher", "pip install -e '.[test]' (hydra-joblib-launcher)"),
+    "joblib": ("hydra_plugins.hydra_joblib_launcher", "pip install -e '.[test]' (hydra-joblib-launcher)"),
+    "slurm": ("hydra_plugins.hydra_submitit_launcher", "pip install -e '.[cluster]' (hydra-submitit-launcher)"),
+    "submitit_slurm": ("hydra_plugins.hydra_submitit_launcher",
+                       "pip install -e '.[cluster]' (hydra-submitit-launcher)"),
+    "submitit_local": ("hydra_plugins.hydra_submitit_launcher",
+                       "pip install -e '.[cluster]' (hydra-submitit-launcher)"),
+}
+
+
+def check_launcher(argv: list[str]) -> str | None:
+    """`hydra/launcher=X` whose optional plugin is not installed, as a one-sentence error."""
+    import importlib.util
+
+    for arg in argv:
+        if arg.startswith("hydra/launcher="):
+            name = arg.split("=", 1)[1]
+            module, how = LAUNCHER_PLUGINS.get(name, (None, ""))
+            if module and importlib.util.find_spec(module) is None:
+                return f"hydra/launcher={name} needs an optional plugin that is not installed; install it with {how}."
+    return None
+
+
 def check_output_dir(argv: list[str]) -> str | None:
     """Hydra creates its run folder before our code runs: test it first (a literal hydra.run.dir / sweep.dir, or
     ./outputs and ./multirun) so an unwritable folder gets one sentence instead of Hydra's traceback."""
@@ -56,7 +80,8 @@ def guard_argv() -> None:
     """Exit with a one-sentence error if the command line names an unknown group option or an unwritable folder."""
     if any(a in ("--help", "-h", "--cfg", "-c", "--info", "--hydra-help") for a in sys.argv[1:]):
         return
-    msg = check_group_overrides(sys.argv[1:]) or check_output_dir(sys.argv[1:])
+    argv = sys.argv[1:]
+    msg = check_group_overrides(argv) or check_launcher(argv) or check_output_dir(argv)
     if msg:
         sys.exit(f"error: {msg}")
 

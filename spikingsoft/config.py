@@ -13,6 +13,7 @@ import torch
 from .controllers import make_controller
 from .errors import ConfigError
 from .physics import SnakeConfig
+from .settings import whole_number
 from .task import TargetReaching, TaskConfig
 
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
@@ -61,13 +62,15 @@ def build_task(cfg: Any, num_envs: int | None = None, seed: int | None = None, *
     if name is None:
         raise ConfigError("controller.name is missing; accepted: dts, torque, cpg.")
     controller = make_controller(name, snake.segments, snake.dt, **ctrl)
-    env = TaskConfig.from_dict({**c.get("env", {}), **env_overrides})
+    env = TaskConfig.from_dict(c.get("env", {}))  # what the config says must be valid, even where overridden
+    if env_overrides:
+        env = TaskConfig.from_dict({**c.get("env", {}), **env_overrides})
     return TargetReaching(
         snake, controller, env,
-        num_envs=int(c.get("num_envs", 16)) if num_envs is None else num_envs,
+        num_envs=whole_number(c.get("num_envs", 16), "num_envs", 1) if num_envs is None else num_envs,
         dtype=dtype_of(c.get("dtype", "float32")),
         device=device_of(c.get("device", "cpu")),
-        seed=int(c.get("seed", 0)) if seed is None else seed,
+        seed=whole_number(c.get("seed", 0), "seed") if seed is None else seed,
     )
 
 

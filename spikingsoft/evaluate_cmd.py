@@ -15,6 +15,7 @@ from omegaconf import DictConfig
 
 from .config import build_task, device_of, set_threads, to_dict
 from .errors import ConfigError
+from .settings import whole_number
 from .evaluation import actor_policy, aggregate, evaluation_targets, random_policy, run_episodes, table
 from .training import checkpoint as ckpt_io
 
@@ -67,12 +68,11 @@ def validate(c: dict) -> None:
         raise ConfigError(f"episodes={episodes!r} is not valid: evaluate at least 1 episode (the paper uses 1000).")
     if not (isinstance(record, int) and 0 <= record <= episodes):
         raise ConfigError(f"record={record!r} is not valid: it must lie between 0 and episodes={episodes}.")
-    if not (isinstance(batch, int) and batch >= 1):
-        raise ConfigError(f"batch={batch!r} is not valid: it must be a whole number >= 1.")
+    whole_number(batch, "batch", 1)
+    whole_number(c.get("eval_seed", 0), "eval_seed")
     if c.get("policy") not in ("trained", "random"):
         raise ConfigError(f"policy={c.get('policy')!r} is not valid; accepted: trained, random.")
-    if not isinstance(c.get("record_every", 10), int) or c.get("record_every", 10) < 1:
-        raise ConfigError(f"record_every={c.get('record_every')!r} is not valid: it must be a whole number >= 1.")
+    whole_number(c.get("record_every", 10), "record_every", 1)
 
 
 def evaluate_one(run_cfg: dict, c: dict, actor_state: dict | None, label: str, out_dir: Path) -> dict:

@@ -175,6 +175,15 @@ def test_cli_group_choices(argv, needle):
     assert (msg is None) if needle is None else (needle in msg)
 
 
+def test_missing_launcher_plugin_is_one_sentence(monkeypatch):
+    from spikingsoft import cli
+
+    monkeypatch.setitem(cli.LAUNCHER_PLUGINS, "slurm", ("hydra_plugins.not_installed_here", "pip install X"))
+    assert cli.check_launcher(["-m", "hydra/launcher=slurm", "seed=0,1"]) == (
+        "hydra/launcher=slurm needs an optional plugin that is not installed; install it with pip install X.")
+    assert cli.check_launcher(["-m", "hydra/launcher=local"]) is None  # joblib is in the test extra
+
+
 @pytest.mark.parametrize(
     "patch,needle",
     [({"dtype": "float16"}, "dtype='float16' is not valid; accepted: float32, float64."),
@@ -184,7 +193,19 @@ def test_cli_group_choices(argv, needle):
      ({"env": {"control_hz": 3.0}}, "one env step must be a whole number of substeps"),
      ({"env": {"horizon": 3}}, "unknown env setting(s) ['horizon']"),
      ({"snake": {"segments": 3, "nodes": 0}}, "snake.nodes=0 is not valid"),
-     ({"snake": {"segmnets": 3}}, "unknown snake setting(s) ['segmnets']")],
+     ({"snake": {"segmnets": 3}}, "unknown snake setting(s) ['segmnets']"),
+     # values of the wrong type or shape, caught before anything is built
+     ({"num_envs": 2.5}, "num_envs=2.5 is not valid: it must be a whole number >= 1."),
+     ({"seed": "abc"}, "seed='abc' is not valid: it must be a whole number."),
+     ({"snake": {"poisson_ratio": "abc"}}, "snake.poisson_ratio='abc' is not valid: it must be a number."),
+     ({"snake": {"dilatation_bounds": 5}}, "snake.dilatation_bounds=5 is not valid: it must be a list of 2 numbers."),
+     ({"snake": {"kinetic_mu_ratios": [1]}}, "snake.kinetic_mu_ratios=[1] is not valid: it must be a list of 3"),
+     ({"snake": {"friction": "maybe"}}, "snake.friction='maybe' is not valid: it must be true or false."),
+     ({"snake": {"damping": -1}}, "snake.damping=-1 is not valid: it must be a number >= 0."),
+     ({"env": {"target_center": [1]}}, "env.target_center=[1] is not valid: it must be a list of 2 numbers."),
+     ({"env": {"reward_tiers": 5}}, "env.reward_tiers=5 is not valid: it must be a list whose items are each"),
+     ({"controller": {"name": "dts", "bound": "abc"}}, "controller.bound='abc' is not valid: it must be a number."),
+     ({"controller": {"name": "torque", "torque_limit": "x"}}, "controller.torque_limit='x' is not valid")],
 )
 def test_config_errors_are_one_sentence(patch, needle):
     c = cfg()

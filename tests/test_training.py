@@ -91,6 +91,30 @@ def test_unreadable_and_foreign_checkpoints_are_refused(tmp_path):
     ckpt_io.check_compatible(ck, {"controller": "dts", "snake": "3x3"})
 
 
+@pytest.mark.parametrize(
+    "patch,needle",
+    [({"lr": "abc"}, "ppo.lr='abc' is not valid: it must be a number."),
+     ({"loss_critic_type": "foo"}, "ppo.loss_critic_type='foo' is not valid; accepted: l1, l2, smooth_l1."),
+     ({"clip_epsilon": -1}, "ppo.clip_epsilon=-1 is not valid: it must be positive."),
+     ({"entropy_coeff": -1}, "ppo.entropy_coeff=-1 is not valid: it must be >= 0."),
+     ({"lmbda": 2}, "ppo.lmbda=2 is not valid: it must lie in [0, 1]."),
+     ({"hidden": [64, "a"]}, "ppo.hidden=[64, 'a'] is not valid: it must be a list of whole numbers."),
+     ({"epochs": 0}, "ppo.epochs=0 is not valid: it must be a whole number >= 1.")],
+)
+def test_ppo_config_errors_are_one_sentence(patch, needle):
+    from spikingsoft.training.ppo import PPOConfig
+
+    with pytest.raises(ConfigError) as e:
+        PPOConfig.from_dict(patch)
+    assert needle in str(e.value)
+
+
+def test_checkpoint_without_the_projects_keys_is_refused(tmp_path):
+    torch.save({"identity": {"controller": "dts", "snake": "3x3"}}, tmp_path / "checkpoint.pt")
+    with pytest.raises(ConfigError, match=r"is not a SpikingSoft checkpoint \(it lacks config, actor\)"):
+        ckpt_io.load(tmp_path)
+
+
 def test_atomic_save_leaves_the_old_file_when_interrupted(tmp_path, monkeypatch):
     p = ckpt_io.save_atomic({"identity": {}, "v": 1}, tmp_path / "checkpoint.pt")
 
@@ -147,6 +171,10 @@ def test_resume_with_another_snake_is_refused_in_one_sentence(tmp_path):
     assert r.returncode != 0
     assert "Traceback" not in r.stderr
     assert "was trained with controller=dts snake=3x3, but this run asks for snake=5x3" in r.stderr
+    r = run_train([f"resume={tmp_path}", "num_envs=8", "ppo.lr=0.01"], timeout=120)
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    assert "so num_envs=8, ppo.lr=0.01 would be ignored; a resume accepts only resume, ppo.total_frames, threads" \
+        in r.stderr
 
 
 def test_joblib_multirun_two_jobs(tmp_path):

@@ -16,7 +16,7 @@ def make_controller(name: str, segments: int, dt: float, **params) -> Controller
     """Build a controller by name; unknown names and settings are refused in one sentence."""
     if name not in CONTROLLERS:
         raise ConfigError(f"unknown controller {name!r}; accepted: {', '.join(CONTROLLERS)}.")
-    return from_dict(CONTROLLERS[name], params, f"controller={name}", segments=segments, dt=dt)
+    return from_dict(CONTROLLERS[name], params, f"controller={name}", prefix="controller", segments=segments, dt=dt)
 
 
 __all__ = ["CONTROLLERS", "CPGController", "Controller", "DTSController", "TorqueController", "make_controller"]

@@ -69,6 +69,14 @@ class SnakeConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"snake.{name}={value!r} is not valid: it must be a positive number.")
+        for name in ("damping", "gravity", "plane_k", "plane_nu"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ConfigError(f"snake.{name}={value!r} is not valid: it must be a number >= 0.")
+        for name in ("kinetic_mu_ratios", "static_mu"):
+            if not all(math.isfinite(v) and v >= 0 for v in getattr(self, name)):
+                raise ConfigError(f"snake.{name}={list(getattr(self, name))} is not valid: friction coefficients "
+                                  "must be >= 0 ([forward, backward, sideways]).")
         if not -1.0 < self.poisson_ratio <= 0.5:
             raise ConfigError(f"snake.poisson_ratio={self.poisson_ratio} is not valid: it must lie in (-1, 0.5].")
         lo, hi = self.dilatation_bounds

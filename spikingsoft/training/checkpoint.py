@@ -13,6 +13,8 @@ import torch
 from ..errors import ConfigError
 
 FILENAME = "checkpoint.pt"
+REQUIRED = ("identity", "config", "actor")
+"""Keys every checkpoint holds (see `Trainer.state`)."""
 
 
 def save_atomic(obj: Any, path: str | Path) -> Path:
@@ -59,8 +61,10 @@ def load(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
     except Exception as e:  # corrupt, truncated, not a torch file
         raise ConfigError(f"checkpoint {str(p)!r} cannot be read ({type(e).__name__}); it is not a SpikingSoft "
                           "checkpoint or it is damaged.") from None
-    if not isinstance(ckpt, dict) or "identity" not in ckpt:
-        raise ConfigError(f"{str(p)!r} is not a SpikingSoft checkpoint.")
+    missing = [k for k in REQUIRED if not (isinstance(ckpt, dict) and k in ckpt)]
+    if missing:
+        raise ConfigError(f"{str(p)!r} is not a SpikingSoft checkpoint (it lacks {', '.join(missing)}); give the "
+                          f"{FILENAME} of a run folder written by train.py.")
     ckpt["path"] = str(p)
     return ckpt
 

@@ -25,11 +25,15 @@ from torchrl.objectives.value import GAE
 from ..config import build_task, to_dict
 from ..env import SnakeEnv
 from ..errors import ConfigError
-from ..settings import from_dict
+from ..settings import from_dict, whole_number
 from . import checkpoint as ckpt_io
 from .networks import make_actor_critic
 
 log = logging.getLogger(__name__)
+
+
+CRITIC_LOSSES = ("l1", "l2", "smooth_l1")
+"""ClipPPOLoss's loss_critic_type values."""
 
 
 @dataclass(frozen=True)
@@ -62,8 +66,21 @@ class PPOConfig:
         for k in ("lr", "time_limit", "reward_scale"):
             if not getattr(c, k) > 0:
                 raise ConfigError(f"ppo.{k}={getattr(c, k)!r} is not valid: it must be positive.")
-        if not (0 < c.gamma <= 1 and 0 <= c.lmbda <= 1):
-            raise ConfigError(f"ppo.gamma={c.gamma} / ppo.lmbda={c.lmbda} are not valid: they must lie in (0, 1].")
+        for k in ("clip_epsilon", "max_grad_norm"):
+            if not getattr(c, k) > 0:
+                raise ConfigError(f"ppo.{k}={getattr(c, k)!r} is not valid: it must be positive.")
+        for k in ("entropy_coeff", "critic_coeff"):
+            if not getattr(c, k) >= 0:
+                raise ConfigError(f"ppo.{k}={getattr(c, k)!r} is not valid: it must be >= 0.")
+        if not 0 < c.gamma <= 1:
+            raise ConfigError(f"ppo.gamma={c.gamma} is not valid: it must lie in (0, 1].")
+        if not 0 <= c.lmbda <= 1:
+            raise ConfigError(f"ppo.lmbda={c.lmbda} is not valid: it must lie in [0, 1].")
+        if c.loss_critic_type not in CRITIC_LOSSES:
+            raise ConfigError(f"ppo.loss_critic_type={c.loss_critic_type!r} is not valid; accepted: "
+                              f"{', '.join(CRITIC_LOSSES)}.")
+        if not (c.hidden and all(h >= 1 for h in c.hidden)):
+            raise ConfigError(f"ppo.hidden={list(c.hidden)} is not valid: it needs one or more layer widths >= 1.")
         return c
 
 
@@ -74,7 +91,7 @@ class Trainer:
         self.cfg = cfg
         self.run_dir = Path(run_dir)
         self.ppo = PPOConfig.from_dict(cfg.get("ppo", {}))
-        seed = int(cfg.get("seed", 0))
+        seed = whole_number(cfg.get("seed", 0), "seed")
         torch.manual_seed(seed)
         self.task = build_task(cfg, time_limit=self.ppo.time_limit)
         self.env = TransformedEnv(SnakeEnv(self.task), RewardSum())

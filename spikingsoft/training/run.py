@@ -11,6 +11,10 @@ from ..errors import ConfigError
 from . import checkpoint as ckpt_io
 
 
+RESUME_MAY_SET = ("resume", "ppo.total_frames", "threads")
+"""Command-line keys a resume accepts: everything else comes from the checkpoint's config."""
+
+
 def explicit_overrides() -> dict[str, str]:
     """The key=value overrides given on this command line (empty outside Hydra)."""
     try:
@@ -42,6 +46,12 @@ def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
         if "snake" in over or "snake.segments" in over or "snake.nodes" in over:
             wanted["snake"] = f"{c['snake']['segments']}x{c['snake']['nodes']}"
         ckpt_io.check_compatible(ck, wanted)
+        ignored = sorted(k for k in over if k not in RESUME_MAY_SET and not k.startswith(("controller", "snake")))
+        if ignored:
+            raise ConfigError(
+                f"resume continues a run with its own config, so {', '.join(f'{k}={over[k]}' for k in ignored)} "
+                f"would be ignored; a resume accepts only {', '.join(RESUME_MAY_SET)} (start a new run to change more)."
+            )
         run_cfg = ck["config"]
         if "ppo.total_frames" in over:  # the one setting a resume may change: train for longer
             run_cfg["ppo"]["total_frames"] = c["ppo"]["total_frames"]
