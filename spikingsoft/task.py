@@ -50,7 +50,7 @@ class TaskConfig:
     goal_bonus: float = 250.0
     destruction_penalty: float = -5000.0
     compile: bool = True
-    """torch.compile the inner substep (20-60 s the first time per dtype)."""
+    """torch.compile the inner substep (10-60 s the first time per dtype)."""
 
     def __post_init__(self) -> None:
         for k in ("time_limit", "control_hz", "target_radius", "success_radius"):
@@ -140,7 +140,7 @@ class TargetReaching:
         self.step_seconds = self.substeps * dt
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(seed)
-        self._inner = maybe_compiled(control_substep, enable=cfg.compile)
+        self._inner = maybe_compiled(control_substep, enable=cfg.compile, device=self.device)
         B, m = num_envs, snake_cfg.segments
         like = torch.zeros((), dtype=dtype, device=self.device)
         self.rod = self.snake.initial_state(B)

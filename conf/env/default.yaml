@@ -8,4 +8,4 @@ reward_tiers: [[0.25, 10.0], [0.5, 5.0], [1.0, 1.0]]   # r1: [distance, reward],
 goal_distance: 0.1          # r2 = goal_bonus when l < goal_distance
 goal_bonus: 250.0
 destruction_penalty: -5000.0
-compile: true               # torch.compile the inner substep (20-60 s the first time)
+compile: true               # torch.compile the inner substep (10-60 s the first time)

@@ -3,7 +3,7 @@
 Compile one substep, loop in Python (compiling the 500-substep loop would unroll it). Shapes start static: a
 training run keeps one batch size, and a static batch gives the fastest kernel; a second batch size in the same
 process makes torch recompile once with a dynamic batch dimension. The C++ wrapper (`cpp_wrapper`) cuts the
-per-call overhead from ~230 µs to ~70 µs, which is most of the cost below B ≈ 256. A compilation takes 20-60 s
+per-call overhead from ~230 µs to ~70 µs, which is most of the cost below B ≈ 256. A compilation takes 10-60 s
 the first time and is cached on disk by inductor afterwards.
 
 Measured on 2 cores, float32, rod-substeps/s (B = 256 / 1024 / 4096): dynamic batch + Python wrapper
@@ -20,13 +20,15 @@ from .stepper import guarded_substep
 log = logging.getLogger(__name__)
 
 
-def compiled(fn: Callable = guarded_substep) -> Callable:
-    """`fn` compiled (cached per function)."""
+def compiled(fn: Callable = guarded_substep, device: str = "cpu") -> Callable:
+    """`fn` compiled for tensors on `device`; the C++ wrapper on CPU only (measured there; CUDA keeps inductor's
+    default Python wrapper, untested on a GPU with the C++ one)."""
     import torch
 
-    return torch.compile(fn, options={"cpp_wrapper": True})
+    cpu = torch.device(device).type == "cpu"
+    return torch.compile(fn, options={"cpp_wrapper": True} if cpu else None)
 
 
-def maybe_compiled(fn: Callable = guarded_substep, enable: bool = True) -> Callable:
-    """`compiled(fn)` when enabled, else `fn` itself (eager)."""
-    return compiled(fn) if enable else fn
+def maybe_compiled(fn: Callable = guarded_substep, enable: bool = True, device: str = "cpu") -> Callable:
+    """`compiled(fn, device)` when enabled, else `fn` itself (eager)."""
+    return compiled(fn, device) if enable else fn

@@ -60,7 +60,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--snake", default="3x3")
     ap.add_argument("--dtype", default="float64", choices=["float32", "float64"])
-    ap.add_argument("--compile", action="store_true", help="torch.compile the substep (20-60 s the first time)")
+    ap.add_argument("--compile", action="store_true", help="torch.compile the substep (10-60 s the first time)")
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
