@@ -12,7 +12,7 @@ CFG = {
     # targets ahead of the snake (it glides head first towards +x): a task a few minutes of PPO can improve on
     "env": {"compile": True, "target_center": [3.0, 0.0], "target_radius": 2.0},
     "ppo": {"total_frames": 64 * 16 * 100, "steps_per_env": 16, "time_limit": 15.0, "epochs": 10,
-            "minibatch_size": 256, "checkpoint_every": 100, "lr": 1e-3},
+            "minibatch_size": 256, "checkpoint_every": 100, "lr": 1e-3, "entropy_coeff": 1e-3},
     "num_envs": 64, "dtype": "float32", "device": "cpu", "seed": 0,
 }
 

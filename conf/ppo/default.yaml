@@ -3,12 +3,12 @@ total_frames: 10000000   # env steps over all snakes
 steps_per_env: 16        # rollout length per iteration: frames_per_batch = num_envs * steps_per_env
 time_limit: 25.0         # training episode length, s (evaluation uses env.time_limit = 50 s)
 epochs: 10
-minibatch_size: 2048
-lr: 3.0e-4
+minibatch_size: 512      # at num_envs=256: 8 minibatches x 10 epochs = 80 gradient steps per iteration
+lr: 1.0e-3
 gamma: 0.99
 lmbda: 0.95
 clip_epsilon: 0.2
-entropy_coeff: 1.0e-3
+entropy_coeff: 1.0e-2    # 1e-3 collapsed the policy's entropy and success fell to 2% (see README)
 critic_coeff: 0.5
 loss_critic_type: smooth_l1
 normalize_advantage: true

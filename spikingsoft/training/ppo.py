@@ -42,12 +42,12 @@ class PPOConfig:
     steps_per_env: int = 16
     time_limit: float = 25.0
     epochs: int = 10
-    minibatch_size: int = 2048
-    lr: float = 3e-4
+    minibatch_size: int = 512
+    lr: float = 1e-3
     gamma: float = 0.99
     lmbda: float = 0.95
     clip_epsilon: float = 0.2
-    entropy_coeff: float = 1e-3
+    entropy_coeff: float = 1e-2
     critic_coeff: float = 0.5
     loss_critic_type: str = "smooth_l1"
     normalize_advantage: bool = True
