@@ -14,7 +14,7 @@ import torch
 from torch import Tensor
 
 from ..errors import ConfigError
-from ..settings import from_dict
+from ..settings import from_dict, whole_number
 from .damping import damping_factors
 from .forcing import gravity, torque_placement
 from .friction import FrictionPlane
@@ -57,9 +57,7 @@ class SnakeConfig:
 
     def __post_init__(self) -> None:
         for name in ("segments", "nodes"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise ConfigError(f"snake.{name}={value!r} is not valid: it must be a whole number >= 1.")
+            whole_number(getattr(self, name), f"snake.{name}", 1)
         if self.nodes < 3:
             raise ConfigError(
                 f"snake.nodes={self.nodes} is too small: the deformation angle needs at least 3 elements per "

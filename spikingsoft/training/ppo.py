@@ -60,13 +60,8 @@ class PPOConfig:
     def from_dict(cls, d: dict) -> "PPOConfig":
         c = from_dict(cls, d, "ppo")
         for k in ("total_frames", "steps_per_env", "epochs", "minibatch_size", "checkpoint_every"):
-            v = getattr(c, k)
-            if not (isinstance(v, int) and v >= 1):
-                raise ConfigError(f"ppo.{k}={v!r} is not valid: it must be a whole number >= 1.")
-        for k in ("lr", "time_limit", "reward_scale"):
-            if not getattr(c, k) > 0:
-                raise ConfigError(f"ppo.{k}={getattr(c, k)!r} is not valid: it must be positive.")
-        for k in ("clip_epsilon", "max_grad_norm"):
+            whole_number(getattr(c, k), f"ppo.{k}", 1)
+        for k in ("lr", "time_limit", "reward_scale", "clip_epsilon", "max_grad_norm"):
             if not getattr(c, k) > 0:
                 raise ConfigError(f"ppo.{k}={getattr(c, k)!r} is not valid: it must be positive.")
         for k in ("entropy_coeff", "critic_coeff"):
