@@ -32,14 +32,10 @@ def check_group_overrides(argv: list[str], conf: Path = CONF) -> str | None:
     return None
 
 
+_JOBLIB = ("hydra_plugins.hydra_joblib_launcher", "pip install -e '.[test]' (hydra-joblib-launcher)")
+_SUBMITIT = ("hydra_plugins.hydra_submitit_launcher", "pip install -e '.[cluster]' (hydra-submitit-launcher)")
 LAUNCHER_PLUGINS = {  # hydra/launcher choice -> (plugin module, how to install it)
-    "local": ("hydra_plugins.hydra_joblib_launcher", "pip install -e '.[test]' (hydra-joblib-launcher)"),
-    "joblib": ("hydra_plugins.hydra_joblib_launcher", "pip install -e '.[test]' (hydra-joblib-launcher)"),
-    "slurm": ("hydra_plugins.hydra_submitit_launcher", "pip install -e '.[cluster]' (hydra-submitit-launcher)"),
-    "submitit_slurm": ("hydra_plugins.hydra_submitit_launcher",
-                       "pip install -e '.[cluster]' (hydra-submitit-launcher)"),
-    "submitit_local": ("hydra_plugins.hydra_submitit_launcher",
-                       "pip install -e '.[cluster]' (hydra-submitit-launcher)"),
+    "local": _JOBLIB, "joblib": _JOBLIB, "slurm": _SUBMITIT, "submitit_slurm": _SUBMITIT, "submitit_local": _SUBMITIT,
 }
 
 

@@ -5,6 +5,7 @@ Every user mistake raises `ConfigError` with one sentence naming the bad value a
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from typing import Any
 
@@ -64,7 +65,7 @@ def build_task(cfg: Any, num_envs: int | None = None, seed: int | None = None, *
     controller = make_controller(name, snake.segments, snake.dt, **ctrl)
     env = TaskConfig.from_dict(c.get("env", {}))  # what the config says must be valid, even where overridden
     if env_overrides:
-        env = TaskConfig.from_dict({**c.get("env", {}), **env_overrides})
+        env = dataclasses.replace(env, **env_overrides)
     return TargetReaching(
         snake, controller, env,
         num_envs=whole_number(c.get("num_envs", 16), "num_envs", 1) if num_envs is None else num_envs,
