@@ -16,6 +16,7 @@ one at the touch (or its last sound state), and the others carry on untouched.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -29,6 +30,11 @@ from .settings import from_dict
 from .physics import RodState, Snake, SnakeConfig, is_destroyed, substep
 from .physics.compiled import maybe_compiled
 from .physics.stepper import SimParams
+
+log = logging.getLogger(__name__)
+
+
+KERNELS = ("auto", "fused", "torch")
 
 
 @dataclass(frozen=True)
@@ -50,9 +56,14 @@ class TaskConfig:
     goal_bonus: float = 250.0
     destruction_penalty: float = -5000.0
     compile: bool = True
-    """torch.compile the inner substep (10-60 s the first time per dtype)."""
+    """torch.compile the torch inner substep (10-60 s the first time per dtype)."""
+    kernel: str = "auto"
+    """Inner loop: `fused` (one C++ call per env step, CPU), `torch` (`control_substep` per substep, compiled if
+    `compile`), or `auto` (fused where it can run, else torch). Recorded (traced) steps always take the torch path."""
 
     def __post_init__(self) -> None:
+        if self.kernel not in KERNELS:
+            raise ConfigError(f"env.kernel={self.kernel!r} is not valid; accepted: {', '.join(KERNELS)}.")
         for k in ("time_limit", "control_hz", "target_radius", "success_radius"):
             v = getattr(self, k)
             if not (isinstance(v, (int, float)) and v > 0):
@@ -141,6 +152,7 @@ class TargetReaching:
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(seed)
         self._inner = maybe_compiled(control_substep, enable=cfg.compile, device=self.device)
+        self._fused = self._fused_loop(cfg.kernel)
         B, m = num_envs, snake_cfg.segments
         like = torch.zeros((), dtype=dtype, device=self.device)
         self.rod = self.snake.initial_state(B)
@@ -155,6 +167,28 @@ class TargetReaching:
         self.active = torch.zeros(B, dtype=dtype, device=self.device)
         self.torque = torch.zeros(m, B, dtype=dtype, device=self.device)
         self.reset()
+
+    def _fused_loop(self, kernel: str):
+        """The fused inner loop for `kernel` ('auto' falls back to torch, with a log line, where it cannot run)."""
+        if kernel == "torch":
+            return None
+        from .fused import BuildError, FusedLoop, unsupported_reason
+
+        reason = unsupported_reason(self.snake, self.controller)
+        if reason is None:
+            try:
+                return FusedLoop(self.snake, self.controller, self.cfg.success_radius)
+            except BuildError as e:
+                reason = f"it could not be built here ({e})"
+        if kernel == "fused":
+            raise ConfigError(f"env.kernel=fused cannot run: {reason}; use env.kernel=torch or auto.")
+        log.info("env.kernel=auto: using the torch inner loop because %s", reason)
+        return None
+
+    @property
+    def kernel(self) -> str:
+        """The inner loop in use: 'fused' or 'torch'."""
+        return "fused" if self._fused is not None else "torch"
 
     # --- sizes -------------------------------------------------------------------------------------------------
     @property
@@ -219,10 +253,13 @@ class TargetReaching:
         sim, snake, ctrl, r = self.snake.params, self.snake, self.controller, self.cfg.success_radius
         reached_before = self.reached
         tr: dict[str, list[Tensor]] | None = {} if trace is not None else None
-        for k in range(self.substeps):
-            ls = self._inner(ls, prep, self.target, sim, snake, ctrl, r)
-            if tr is not None:
-                self._trace(tr, ls, prep, trace, k, trace_every)
+        if tr is None and self._fused is not None:
+            ls = self._fused.run(ls, prep, self.target, self.substeps)
+        else:
+            for k in range(self.substeps):
+                ls = self._inner(ls, prep, self.target, sim, snake, ctrl, r)
+                if tr is not None:
+                    self._trace(tr, ls, prep, trace, k, trace_every)
         self.rod, self.ctrl, self.destroyed, self.reached, active, silent, self.torque = ls
         dt = self.snake.cfg.dt
         newly = self.reached & ~reached_before
