@@ -10,6 +10,7 @@ batch: 250           # episodes simulated together
 eval_seed: 2024      # the evaluation targets: the same for every method
 record: 0            # how many of the episodes go into the Rerun recording (one .rrd per evaluated run)
 record_every: 10     # substeps between recorded body frames (100 Hz)
+record_signals_every: 10   # substeps between recorded neuron/torque samples (100 Hz; 1 = every substep, 10x the file)
 env:
   time_limit: 50.0
 

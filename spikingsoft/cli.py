@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
+
+# Idle OpenMP threads sleep instead of spinning: with training and evaluation sharing the cores, spinning threads
+# steal the cores the other job computes on (set before torch loads its OpenMP runtime; the environment wins).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 CONF = Path(__file__).resolve().parent.parent / "conf"
 GROUP_HINTS = {

@@ -14,6 +14,7 @@ import torch
 from .controllers import make_controller
 from .errors import ConfigError
 from .physics import SnakeConfig
+from .resources import check_memory, usable_cores
 from .settings import whole_number
 from .task import TargetReaching, TaskConfig
 
@@ -66,13 +67,22 @@ def build_task(cfg: Any, num_envs: int | None = None, seed: int | None = None, *
     env = TaskConfig.from_dict(c.get("env", {}))  # what the config says must be valid, even where overridden
     if env_overrides:
         env = dataclasses.replace(env, **env_overrides)
+    num_envs = whole_number(c.get("num_envs", 16), "num_envs", 1) if num_envs is None else num_envs
+    check_memory(num_envs * bytes_per_env(snake), f"num_envs={num_envs}", "use fewer snakes")
     return TargetReaching(
         snake, controller, env,
-        num_envs=whole_number(c.get("num_envs", 16), "num_envs", 1) if num_envs is None else num_envs,
+        num_envs=num_envs,
         dtype=dtype_of(c.get("dtype", "float32")),
         device=device_of(c.get("device", "cpu")),
         seed=whole_number(c.get("seed", 0), "seed") if seed is None else seed,
     )
+
+
+def bytes_per_env(snake: SnakeConfig) -> int:
+    """A generous estimate of the memory one simulated snake takes (float64 state, its copies in a step, readouts,
+    controller and bookkeeping)."""
+    state = 8 * (6 * (snake.n_elements + 1) + 12 * snake.n_elements)
+    return 12 * state + 8 * 32 * snake.segments
 
 
 def build_env(cfg: Any, **kw):
@@ -97,10 +107,12 @@ def parallel_jobs() -> int:
 
 
 def set_threads(cfg: Any) -> int:
-    """torch.set_num_threads(cfg.threads); 'auto' shares the machine's cores among parallel jobs. Returns it."""
+    """torch.set_num_threads(cfg.threads); 'auto' shares the cores this process may use (its affinity mask and
+    cgroup quota, not the machine's count) among the sweep's parallel jobs, so it never oversubscribes. The fused
+    inner loop steps the batch on this many threads too. Returns it."""
     n = to_dict(cfg).get("threads", "auto")
     if n == "auto":
-        n = max(1, (os.cpu_count() or 1) // parallel_jobs())
+        n = max(1, usable_cores() // parallel_jobs())
     if not (isinstance(n, int) and n >= 1):
         raise ConfigError(f"threads={n!r} is not valid: it must be a whole number >= 1 or auto.")
     torch.set_num_threads(n)

@@ -73,6 +73,7 @@ def validate(c: dict) -> None:
     if c.get("policy") not in ("trained", "random"):
         raise ConfigError(f"policy={c.get('policy')!r} is not valid; accepted: trained, random.")
     whole_number(c.get("record_every", 10), "record_every", 1)
+    whole_number(c.get("record_signals_every", 10), "record_signals_every", 1)
 
 
 def evaluate_one(run_cfg: dict, c: dict, actor_state: dict | None, label: str, out_dir: Path) -> dict:
@@ -82,7 +83,7 @@ def evaluate_one(run_cfg: dict, c: dict, actor_state: dict | None, label: str, o
 
     episodes = c["episodes"]
     env_cfg = {**run_cfg.get("env", {}), "time_limit": c["env"]["time_limit"],
-               "compile": c["env"].get("compile", True)}
+               "compile": c["env"].get("compile", True), "kernel": c["env"].get("kernel", "auto")}
     cfg = {**run_cfg, "env": env_cfg, "device": c.get("device", "cpu")}
     task = build_task(cfg, num_envs=min(c["batch"], episodes), seed=c["eval_seed"])
     if actor_state is None:
@@ -102,7 +103,8 @@ def evaluate_one(run_cfg: dict, c: dict, actor_state: dict | None, label: str, o
     t0 = time.perf_counter()
     try:
         eps = run_episodes(task, policy, targets, record=c["record"], on_record=recorder.add if recorder else None,
-                           trace_every=c.get("record_every", 10), progress=bar.update)
+                           trace_every=c.get("record_every", 10), progress=bar.update,
+                           signal_every=c.get("record_signals_every", 10))
     finally:
         bar.close()
         rrd = recorder.close() if recorder else None

@@ -67,7 +67,7 @@ def evaluation_targets(n: int, seed: int, center=(4.0, 0.0), radius: float = 8.0
 
 def run_episodes(task: TargetReaching, policy: Policy, targets: Tensor, record: int = 0,
                  on_record: Callable[[int, dict], None] | None = None, trace_every: int = 10,
-                 progress: Callable[[int], None] | None = None) -> Episodes:
+                 progress: Callable[[int], None] | None = None, signal_every: int = 1) -> Episodes:
     """Play one episode per target (2, E), `task.num_envs` at a time; the first `record` episodes are traced and
     handed to on_record(episode_index, episode_trace) as numpy arrays."""
     E, B = targets.shape[1], task.num_envs
@@ -88,7 +88,7 @@ def run_episodes(task: TargetReaching, policy: Policy, targets: Tensor, record: 
         done = torch.zeros(B, dtype=torch.bool, device=task.device)
         rewards_per_step, head_per_step = [], []
         while not bool(done[:k].all()):
-            r = task.step(policy(obs), trace=trace_idx, trace_every=trace_every)
+            r = task.step(policy(obs), trace=trace_idx, trace_every=trace_every, signal_every=signal_every)
             live = ~done
             ret += torch.where(live, r.reward.double(), 0.0)
             played = torch.where(live, r.info["active_substeps"].double(), 0.0)
@@ -120,12 +120,13 @@ def _episode_trace(traces: list[dict], j: int, task: TargetReaching, target: Ten
     S, dt = task.substeps, task.snake.cfg.dt
     steps = [t for t in traces if bool(t["live"][j])]
     sub = {k: np.concatenate([t[k][:, j].cpu().numpy() for t in steps]) for k in steps[0]
-           if k not in ("node_positions", "body_substep", "reward", "live", "head_distance")}
+           if k not in ("node_positions", "body_substep", "signal_substep", "reward", "live", "head_distance")}
     body = np.concatenate([t["node_positions"][:, j].cpu().numpy() for t in steps])
     body_t = np.concatenate([(i * S + t["body_substep"].cpu().numpy()) * dt for i, t in enumerate(steps)])
+    signal_t = np.concatenate([(i * S + t["signal_substep"].cpu().numpy()) * dt for i, t in enumerate(steps)])
     n = len(steps)
     return {
-        "substep_time": (np.arange(n * S) + 1) * dt, "body_time": body_t, "node_positions": body,
+        "substep_time": signal_t, "body_time": body_t, "node_positions": body,
         "step_time": (np.arange(n) + 1) * S * dt,
         "reward": np.array([float(t["reward"][j]) for t in steps]),
         "head_distance": np.array([float(t["head_distance"][j]) for t in steps]),

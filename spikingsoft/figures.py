@@ -1,23 +1,34 @@
-"""Draw the paper's DTS-neuron figures: `python -m spikingsoft.figures [--out docs]`.
+"""Draw the paper's Figs. 2 and 3 (the DTS neuron) and Fig. 4 (training curves) as PNGs.
+
+    python -m spikingsoft.figures [--out docs] [--seconds S]              Figs. 2 and 3
+    python -m spikingsoft.figures figure4 RUN_OR_FOLDER [...] [--by method|size|both] [--out docs] [--smooth K]
 
     dts_figure3.png  the sine-input example (Fig. 3): input, weighted input, membrane potential, thresholds, spikes
     dts_figure2.png  the car on a spring driven by one neuron (Fig. 2 b and c): phase portraits q vs q̇ from
                      several initial states (blue dots), the late-time cycle in black, and q(t)
+    figure4_method.png  training episode reward against frames, mean ± std across seeds, one curve per controller
+                        (snake 3x3 runs only)
+    figure4_size.png    the same, one curve per snake size (dts runs only)
 
-The numbers come from `spikingsoft.controllers.dts_examples`; matplotlib draws off-screen (Agg).
+Figs. 2 and 3 come from `spikingsoft.controllers.dts_examples`; Fig. 4 from training run folders (any folder
+holding checkpoint.pt below the given paths; its identity says controller and snake, its CSV logs the curve).
+matplotlib draws off-screen (Agg).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import matplotlib
 
 matplotlib.use("Agg")
 from matplotlib.figure import Figure  # noqa: E402  (after the backend choice)
 
+import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from .controllers.dts_examples import (  # noqa: E402
@@ -32,6 +43,9 @@ from .controllers.dts_examples import (  # noqa: E402
     figure2_example,
     figure3_example,
 )
+from .errors import ConfigError  # noqa: E402
+from .training import checkpoint as ckpt_io  # noqa: E402
+from .training.logs import read_scalars  # noqa: E402
 
 PHASE_LABELS = ("triggers: $u_n<0<u_p$", "stops: $0<u_n<u_p$", "mirror: $u_n<u_p<0$")
 
@@ -127,8 +141,192 @@ def draw_figure2(path: Path, seconds: float = 30.0) -> Path:
     return path
 
 
+# --- Fig. 4: training curves -----------------------------------------------------------------------------------
+
+METHOD_SNAKE = "3x3"
+"""Fig. 4 left compares controllers on the paper's standard snake (segments x nodes)."""
+SIZE_CONTROLLER = "dts"
+"""Fig. 4 right compares snake sizes under the SpikingSoft (DTS) controller."""
+METHOD_ORDER = ("dts", "torque", "cpg")
+GRID_POINTS = 200
+GROUPINGS = {"method": ("controller", "snake", METHOD_SNAKE, "by controller (snake 3x3)"),
+             "size": ("snake", "controller", SIZE_CONTROLLER, "by snake size, segments x nodes (dts controller)")}
+"""by -> (identity key grouped on, identity key filtered on, the value kept, title words)."""
+
+
+class Curve(NamedTuple):
+    """One group's curve on a common grid: frames (count), mean and std (population, ddof=0) of the smoothed
+    episode reward across seeds, the number of seeds, and each seed's final frame count."""
+
+    frames: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    n_seeds: int
+    ends: tuple[float, ...]
+
+
+def find_runs(paths: list[str | Path]) -> list[Path]:
+    """Run folders (those holding checkpoint.pt) at or below each path; a path with none exits in one sentence."""
+    runs: list[Path] = []
+    for given in paths:
+        p = Path(given).expanduser()
+        if p.is_file() and p.name == ckpt_io.FILENAME:
+            found = [p.parent]
+        elif p.is_dir():
+            found = sorted(f.parent for f in p.rglob(ckpt_io.FILENAME) if f.is_file())
+        else:
+            raise SystemExit(f"error: {str(given)!r} is neither a folder nor a {ckpt_io.FILENAME}; give training "
+                             "run folders or the folders above them.")
+        if not found:
+            raise SystemExit(f"error: no training runs under {str(given)!r}: no folder there holds "
+                             f"{ckpt_io.FILENAME}.")
+        runs += [r for r in found if r not in runs]
+    return runs
+
+
+def smoothed(values: np.ndarray, k: int) -> np.ndarray:
+    """Trailing moving average over the last k logged values (fewer at the start)."""
+    c = np.cumsum(np.concatenate(([0.0], values)))
+    i = np.arange(1, len(values) + 1)
+    lo = np.maximum(i - k, 0)
+    return (c[i] - c[lo]) / (i - lo)
+
+
+def _seed_curve(run: Path, smooth: int) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """(frames, smoothed reward, final frames) of one run, or None (with a note) when it has no reward rows."""
+    s = read_scalars(run)
+    frames = dict(s.get("frames", []))
+    rows = sorted((it, v) for it, v in s.get("episode_reward", []) if it in frames and math.isfinite(v))
+    if not rows:
+        print(f"note: skipping {run}: it logged no episode_reward with frames")
+        return None
+    x = np.array([frames[it] for it, _ in rows], dtype=float)
+    y = smoothed(np.array([v for _, v in rows], dtype=float), smooth)
+    return x, y, float(max(frames.values()))
+
+
+def _group_order(by: str, key: str) -> tuple:
+    if by == "method":
+        return (METHOD_ORDER.index(key) if key in METHOD_ORDER else len(METHOD_ORDER), key)
+    try:  # sizes by node count, then segments
+        seg, nodes = (int(n) for n in key.split("x"))
+        return (seg * nodes, seg, key)
+    except ValueError:
+        return (math.inf, 0, key)
+
+
+def reward_curves(runs: list[Path], by: str, smooth: int = 10) -> dict[str, Curve]:
+    """{group: Curve} for by = "method" (controller, snake 3x3 runs) or "size" (snake, dts runs).
+
+    Each seed's smoothed episode reward is interpolated onto GRID_POINTS frames from 0 to the smallest final
+    frame count in its group (held at its first value before the first logged point).
+    """
+    if by not in GROUPINGS:
+        raise ConfigError(f"by={by!r} is not a Fig. 4 grouping; use one of {', '.join(GROUPINGS)}.")
+    if smooth < 1:
+        raise ConfigError(f"smooth={smooth} must be a whole number of iterations >= 1.")
+    key, other, wanted, _ = GROUPINGS[by]
+    seeds: dict[str, list[tuple[Path, object]]] = {}
+    for run in runs:
+        try:
+            ck = ckpt_io.load(run)
+        except ConfigError as e:
+            print(f"note: skipping {run}: {e}")
+            continue
+        ident = ck["identity"]
+        if ident.get(other) != wanted:
+            continue
+        seeds.setdefault(str(ident.get(key)), []).append((run, ck.get("config", {}).get("seed")))
+    out: dict[str, Curve] = {}
+    for group in sorted(seeds, key=lambda g: _group_order(by, g)):
+        ids = [seed for _, seed in seeds[group]]
+        if len(set(ids)) < len(ids):
+            print(f"note: {by} {group}: some runs share a seed ({ids}); each counts as one seed")
+        curves = [c for c in (_seed_curve(run, smooth) for run, _ in seeds[group]) if c is not None]
+        if not curves:
+            continue
+        ends = tuple(end for _, _, end in curves)
+        grid = np.linspace(0.0, min(ends), GRID_POINTS)
+        ys = np.stack([np.interp(grid, x, y) for x, y, _ in curves])
+        out[group] = Curve(grid, ys.mean(axis=0), ys.std(axis=0), len(curves), ends)
+    return out
+
+
+def _mega(frames: float) -> str:
+    return f"{frames / 1e6:.3g}M"
+
+
+def _legend(group: str, c: Curve) -> str:
+    label = f"{group} ({c.n_seeds} seed{'s' if c.n_seeds != 1 else ''}"
+    if max(c.ends) > min(c.ends):
+        label += f"; runs end at {_mega(min(c.ends))}-{_mega(max(c.ends))} frames, drawn to the shortest"
+    return label + ")"
+
+
+def _draw_curves(curves: dict[str, Curve], path: Path, by: str, smooth: int) -> Path:
+    fig = Figure(figsize=(7, 4.5), layout="constrained")
+    ax = fig.subplots()
+    for group, c in curves.items():
+        (line,) = ax.plot(c.frames, c.mean, lw=1.6, label=_legend(group, c))
+        if c.n_seeds > 1:
+            ax.fill_between(c.frames, c.mean - c.std, c.mean + c.std, color=line.get_color(), alpha=0.2, lw=0)
+    ax.set_xlabel("frames")
+    ax.set_ylabel("training episode reward")
+    ax.set_title(f"Training reward {GROUPINGS[by][3]}\nmean ± std across seeds, "
+                 f"trailing moving average over {smooth} iterations", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def draw_figure4(runs: list[Path], path: Path, by: str, smooth: int = 10) -> Path:
+    """Fig. 4 left (by="method") or right (by="size") from run folders, as a PNG at `path`."""
+    curves = reward_curves(runs, by, smooth)
+    if not curves:
+        raise ConfigError(f"none of the {len(runs)} runs gives a Fig. 4 curve by {by} "
+                          f"({GROUPINGS[by][1]} {GROUPINGS[by][2]} with episode_reward logged).")
+    return _draw_curves(curves, Path(path), by, smooth)
+
+
+def figure4_main(argv: list[str]) -> None:
+    parser = argparse.ArgumentParser(prog="python -m spikingsoft.figures figure4",
+                                     description="Fig. 4: training reward against frames, mean ± std across seeds.")
+    parser.add_argument("runs", nargs="+", metavar="RUN_OR_FOLDER",
+                        help="training run folders, or folders searched below for them (e.g. a multirun folder)")
+    parser.add_argument("--by", choices=("method", "size", "both"), default="both",
+                        help="curve per controller (snake 3x3), per snake size (dts), or both panels (default)")
+    parser.add_argument("--out", default="docs", help="folder for the PNGs (created if missing; default: docs)")
+    parser.add_argument("--smooth", type=int, default=10,
+                        help="trailing moving average over this many logged iterations (default 10)")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    try:
+        runs = find_runs(args.runs)
+        out = Path(args.out)
+        wrote = 0
+        for by in (("method", "size") if args.by == "both" else (args.by,)):
+            curves = reward_curves(runs, by, args.smooth)
+            if not curves:
+                print(f"note: no {GROUPINGS[by][1]} {GROUPINGS[by][2]} runs with episode_reward: "
+                      f"figure4_{by}.png not drawn")
+                continue
+            out.mkdir(parents=True, exist_ok=True)
+            print(f"wrote {_draw_curves(curves, out / f'figure4_{by}.png', by, args.smooth)}")
+            wrote += 1
+        if not wrote:
+            raise ConfigError(f"none of the {len(runs)} runs under {', '.join(map(repr, args.runs))} gives a "
+                              "Fig. 4 curve.")
+    except ConfigError as e:
+        raise SystemExit(f"error: {e}") from None
+
+
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m spikingsoft.figures", description=__doc__.splitlines()[0])
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["figure4"]:
+        return figure4_main(argv[1:])
+    parser = argparse.ArgumentParser(prog="python -m spikingsoft.figures", description=__doc__.splitlines()[0],
+                                     epilog="Fig. 4 (training curves): python -m spikingsoft.figures figure4 -h")
     parser.add_argument("--out", default="docs", help="folder for the PNGs (created if missing; default: docs)")
     parser.add_argument("--seconds", type=float, default=30.0, help="simulated time for Fig. 2, s (default 30)")
     args = parser.parse_args(argv)

@@ -234,13 +234,15 @@ class TargetReaching:
             self.torque = torch.where(mask, 0.0, self.torque)
         return self.observation()
 
-    def step(self, action: Tensor, trace: Tensor | None = None, trace_every: int = 10) -> StepResult:
+    def step(self, action: Tensor, trace: Tensor | None = None, trace_every: int = 10,
+             signal_every: int = 1) -> StepResult:
         """Hold `action` (B, action_dim) for one env step of `substeps` substeps.
 
-        trace: indices (k,) of envs whose substeps to keep (for recordings): `info["trace"]` then holds
-        `torque` (S, k, m) and the controller's readouts (S, k, ·) at every substep, and `node_positions`
-        (S / trace_every, k, N+1, 3) with `body_substep` (S / trace_every,), the substep index of each body frame
-        (1-based within the step).
+        trace: indices (k,) of envs whose substeps to keep (for recordings): `info["trace"]` then holds `torque`
+        (S / signal_every, k, m) and the controller's readouts (S / signal_every, k, ·) every `signal_every`
+        substeps, with `signal_substep` (S / signal_every,), and `node_positions` (S / trace_every, k, N+1, 3) with
+        `body_substep` (S / trace_every,): the substep index of each sample (1-based within the step). A traced
+        step runs on the same inner loop as an untraced one, in chunks between samples.
         """
         action = action.to(device=self.device, dtype=self.dtype)
         if action.shape != (self.num_envs, self.action_dim):
@@ -256,10 +258,17 @@ class TargetReaching:
         if tr is None and self._fused is not None:
             ls = self._fused.run(ls, prep, self.target, self.substeps)
         else:
-            for k in range(self.substeps):
-                ls = self._inner(ls, prep, self.target, sim, snake, ctrl, r)
+            chunk = math.gcd(trace_every, signal_every) if self._fused is not None else 1
+            done = 0
+            while done < self.substeps:
+                n = min(chunk, self.substeps - done)
+                if self._fused is not None:
+                    ls = self._fused.run(ls, prep, self.target, n)
+                else:
+                    ls = self._inner(ls, prep, self.target, sim, snake, ctrl, r)
+                done += n
                 if tr is not None:
-                    self._trace(tr, ls, prep, trace, k, trace_every)
+                    self._trace(tr, ls, prep, trace, done, trace_every, signal_every)
         self.rod, self.ctrl, self.destroyed, self.reached, active, silent, self.torque = ls
         dt = self.snake.cfg.dt
         newly = self.reached & ~reached_before
@@ -276,14 +285,16 @@ class TargetReaching:
             info["trace"] = {k: torch.stack(v) for k, v in tr.items()}
         return StepResult(self.observation(), reward, terminated, truncated, info)
 
-    def _trace(self, tr: dict, ls: LoopState, prep, idx: Tensor, k: int, every: int) -> None:
-        """Append one substep of the traced envs to tr (lists of (k, ...) tensors)."""
-        tr.setdefault("torque", []).append(ls.torque[:, idx].T)
-        for key, v in self.controller.readouts(ls.ctrl, prep).items():
-            tr.setdefault(key, []).append(v[idx])
-        if (k + 1) % every == 0:
+    def _trace(self, tr: dict, ls: LoopState, prep, idx: Tensor, done: int, every: int, signal_every: int) -> None:
+        """Append the traced envs' samples after `done` substeps of this step to tr (lists of (k, ...) tensors)."""
+        if done % signal_every == 0:
+            tr.setdefault("torque", []).append(ls.torque[:, idx].T)
+            for key, v in self.controller.readouts(ls.ctrl, prep).items():
+                tr.setdefault(key, []).append(v[idx])
+            tr.setdefault("signal_substep", []).append(torch.tensor(done))
+        if done % every == 0:
             tr.setdefault("node_positions", []).append(ls.rod.x[..., idx].permute(2, 1, 0))
-            tr.setdefault("body_substep", []).append(torch.tensor(k + 1))
+            tr.setdefault("body_substep", []).append(torch.tensor(done))
 
     # --- readouts ----------------------------------------------------------------------------------------------
     def head_distance(self) -> Tensor:

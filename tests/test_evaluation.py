@@ -129,7 +129,7 @@ def test_evaluate_checkpoint_writes_table_metrics_and_recording(trained_run, tmp
     # 0.3 s at 20 Hz = 6 steps of 50 substeps unless it ended earlier: substeps and steps must agree
     steps = counts["/signals/reward"]
     assert 1 <= steps <= 6
-    assert counts["/signals/membrane"] == steps * 50 == counts["/signals/torque"]
+    assert counts["/signals/membrane"] == steps * 5 == counts["/signals/torque"]  # record_signals_every = 10
     assert counts["/world/snake/body"] == steps * 5  # record_every = 10 substeps
 
 

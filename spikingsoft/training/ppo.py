@@ -22,7 +22,8 @@ from torchrl.envs import RewardSum, TransformedEnv
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
-from ..config import build_task, to_dict
+from ..config import build_task, snake_config, to_dict
+from ..resources import check_memory
 from ..env import SnakeEnv
 from ..errors import ConfigError
 from ..settings import from_dict, whole_number
@@ -32,8 +33,14 @@ from .networks import make_actor_critic
 log = logging.getLogger(__name__)
 
 
+LOSS_KEYS = ("observation", "action", "action_log_prob", "advantage", "value_target")
+"""What ClipPPOLoss reads from a minibatch once GAE has written the advantage and value target."""
+
 CRITIC_LOSSES = ("l1", "l2", "smooth_l1")
 """ClipPPOLoss's loss_critic_type values."""
+
+LR_SCHEDULES = ("fixed", "kl")
+"""PPOConfig.lr_schedule values."""
 
 
 @dataclass(frozen=True)
@@ -44,6 +51,13 @@ class PPOConfig:
     epochs: int = 10
     minibatch_size: int = 512
     lr: float = 1e-3
+    lr_schedule: str = "fixed"
+    """`fixed`, or `kl`: after every minibatch step the learning rate is divided by 1.5 when the policy's
+    approximate KL from the behaviour policy exceeds 2·desired_kl and multiplied by 1.5 below desired_kl/2, within
+    [lr_min, lr_max] (rsl_rl's adaptive schedule)."""
+    desired_kl: float = 0.01
+    lr_min: float = 1e-5
+    lr_max: float = 1e-2
     gamma: float = 0.99
     lmbda: float = 0.95
     clip_epsilon: float = 0.2
@@ -71,6 +85,13 @@ class PPOConfig:
             raise ConfigError(f"ppo.gamma={c.gamma} is not valid: it must lie in (0, 1].")
         if not 0 <= c.lmbda <= 1:
             raise ConfigError(f"ppo.lmbda={c.lmbda} is not valid: it must lie in [0, 1].")
+        if c.lr_schedule not in LR_SCHEDULES:
+            raise ConfigError(f"ppo.lr_schedule={c.lr_schedule!r} is not valid; accepted: {', '.join(LR_SCHEDULES)}.")
+        if not 0 < c.lr_min <= c.lr_max:
+            raise ConfigError(f"ppo.lr_min={c.lr_min} and ppo.lr_max={c.lr_max} are not valid: they need "
+                              "0 < lr_min <= lr_max.")
+        if not c.desired_kl > 0:
+            raise ConfigError(f"ppo.desired_kl={c.desired_kl!r} is not valid: it must be positive.")
         if c.loss_critic_type not in CRITIC_LOSSES:
             raise ConfigError(f"ppo.loss_critic_type={c.loss_critic_type!r} is not valid; accepted: "
                               f"{', '.join(CRITIC_LOSSES)}.")
@@ -87,6 +108,7 @@ class Trainer:
         self.run_dir = Path(run_dir)
         self.ppo = PPOConfig.from_dict(cfg.get("ppo", {}))
         seed = whole_number(cfg.get("seed", 0), "seed")
+        self._check_memory(cfg)
         torch.manual_seed(seed)
         self.task = build_task(cfg, time_limit=self.ppo.time_limit)
         self.env = TransformedEnv(SnakeEnv(self.task), RewardSum())
@@ -101,11 +123,22 @@ class Trainer:
             normalize_advantage=self.ppo.normalize_advantage,
         )
         self.gae = GAE(gamma=self.ppo.gamma, lmbda=self.ppo.lmbda, value_network=self.critic, average_gae=False)
-        self.optim = torch.optim.Adam(self.loss.parameters(), lr=self.ppo.lr)
+        self.optim = torch.optim.Adam(self.loss.parameters(), lr=self.ppo.lr, fused=True)
         self.iteration, self.frames = 0, 0
         if resume is not None:
             self._restore(resume)
         self.frames_per_batch = self.task.num_envs * self.ppo.steps_per_env
+
+    def _check_memory(self, cfg: dict) -> None:
+        """Refuse a rollout that cannot fit in memory, before anything is allocated."""
+        snake = snake_config(cfg)
+        envs = whole_number(cfg.get("num_envs", 16), "num_envs", 1)
+        frames = envs * self.ppo.steps_per_env
+        # one frame as the collector stores it (observation, readouts, their next-step copies, action and its
+        # distribution), the replay buffer's copy and the GAE temporaries: float32 words, rounded up
+        words = 4 * (2 * (snake.n_elements + 1) + 3 * (snake.n_elements + 1) + 8 * snake.segments + 16)
+        check_memory(frames * words * 4 * 2, f"num_envs={envs} with ppo.steps_per_env={self.ppo.steps_per_env} "
+                     f"({frames} frames per rollout)", "use fewer envs or a shorter rollout")
 
     # --- checkpoints ---------------------------------------------------------------------------------------------
     def state(self) -> dict:
@@ -196,7 +229,7 @@ class Trainer:
         with torch.no_grad():
             self.gae(train)
         buffer.empty()
-        buffer.extend(train.reshape(-1))
+        buffer.extend(train.select(*LOSS_KEYS).reshape(-1))  # only what the loss reads: sampling stays cheap
         sums: dict[str, float] = {}
         n = 0
         for _ in range(self.ppo.epochs):
@@ -208,13 +241,26 @@ class Trainer:
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.ppo.max_grad_norm)
                 self.optim.step()
-                for k in ("loss_objective", "loss_critic", "loss_entropy", "entropy"):
+                for k in ("loss_objective", "loss_critic", "loss_entropy", "entropy", "kl_approx"):
                     if k in out.keys():
-                        sums[k] = sums.get(k, 0.0) + out[k].item()
+                        sums[k] = sums.get(k, 0.0) + out[k].mean().item()
+                if self.ppo.lr_schedule == "kl":
+                    self._adapt_lr(out["kl_approx"].mean().item())
                 n += 1
         self.norm.update(data["observation"])
         stats.update({k: v / n for k, v in sums.items()})
+        stats["lr"] = self.optim.param_groups[0]["lr"]
         return stats
+
+    def _adapt_lr(self, kl: float) -> None:
+        """rsl_rl's adaptive learning rate from the approximate KL of the last minibatch (PPOConfig.lr_schedule)."""
+        lr = self.optim.param_groups[0]["lr"]
+        if kl > 2.0 * self.ppo.desired_kl:
+            lr = max(self.ppo.lr_min, lr / 1.5)
+        elif 0.0 < kl < 0.5 * self.ppo.desired_kl:
+            lr = min(self.ppo.lr_max, lr * 1.5)
+        for group in self.optim.param_groups:
+            group["lr"] = lr
 
 
 def _progress(total: int, initial: int, enabled: bool):

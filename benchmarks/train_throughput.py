@@ -1,0 +1,114 @@
+"""Training frames per second against the paper's own stack, side by side in one run.
+
+Three figures, in one process:
+1. PyElastica 1.0.0 stepping the same 3x3 snake as `sim_throughput.py` does (one rod, one process); its
+   rod-substeps/s / 500 are env steps/s (2 Hz control), before any controller, policy or PPO cost;
+2. our bare env (`TargetReaching`) at the training batch size, random actions, partial resets;
+3. the full training loop (`Trainer` on the composed Hydra config: the defaults plus any overrides), timed over
+   `--iterations` PPO iterations after `--warmup` (kernel builds and compiles excluded).
+
+Prints each figure, the share of training wall time spent collecting and updating, and last
+`train_speedup_vs_pyelastica: X` = training frames/s over PyElastica env steps/s.
+
+    python benchmarks/train_throughput.py [--iterations 8] [--warmup 2] [OVERRIDE ...]
+    python benchmarks/train_throughput.py env.kernel=torch          # the per-substep torch kernel instead
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+
+def compose(overrides: list[str]) -> dict:
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    from spikingsoft.config import to_dict
+
+    with initialize_config_dir(config_dir=str(HERE.parent / "conf"), version_base=None):
+        return to_dict(hydra_compose("config", overrides=overrides))
+
+
+def time_env(cfg: dict, steps: int, reps: int = 3) -> float:
+    """Env steps/s of the bare task at cfg's batch size, random actions, finished envs restarted."""
+    from spikingsoft.config import build_task
+
+    task = build_task(cfg)
+    lo, hi = task.controller.action_bounds
+    g = torch.Generator().manual_seed(0)
+    act = lambda: lo + (hi - lo) * torch.rand(task.num_envs, task.action_dim, generator=g, dtype=task.dtype)
+    r = task.step(act())  # warm-up (compile on the torch kernel)
+    r = task.step(act())
+    rates = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            r = task.step(act())
+            task.reset(r.terminated | r.truncated)
+        rates.append(steps * task.num_envs / (time.perf_counter() - t0))
+    return statistics.median(rates)
+
+
+def time_training(cfg: dict, warmup: int, iterations: int) -> dict:
+    """Median frames/s, collection and update seconds per iteration of the training loop, after warm-up."""
+    from spikingsoft.training.ppo import Trainer
+
+    per_iter = cfg["num_envs"] * cfg["ppo"]["steps_per_env"]
+    cfg = {**cfg, "ppo": {**cfg["ppo"], "total_frames": per_iter * (warmup + iterations),
+                          "checkpoint_every": 10**9}}
+    rows: list[dict] = []
+    with tempfile.TemporaryDirectory() as d:
+        trainer = Trainer(cfg, d)
+        trainer.train(progress=False, on_iteration=lambda t, m: rows.append(dict(m)))
+    timed = rows[warmup:]
+    collect = statistics.median(r["collect_s"] for r in timed)
+    update = statistics.median(r["update_s"] for r in timed)
+    return {"frames_per_iteration": per_iter, "collect_s": collect, "update_s": update,
+            "fps": statistics.median(r["fps"] for r in timed), "kernel": trainer.task.kernel}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--iterations", type=int, default=8, help="timed PPO iterations")
+    ap.add_argument("--warmup", type=int, default=2, help="PPO iterations before timing")
+    ap.add_argument("--env-steps", type=int, default=8, help="timed env steps per repetition of the bare env")
+    ap.add_argument("--seconds", type=float, default=2.0, help="per PyElastica timing repetition (median of 3)")
+    ap.add_argument("overrides", nargs="*", help="Hydra overrides of the training config (key=value)")
+    args = ap.parse_args()
+
+    from sim_throughput import time_pyelastica
+
+    from spikingsoft.config import set_threads
+
+    cfg = compose(args.overrides)
+    threads = set_threads(cfg)
+    print(f"torch {torch.__version__}; config: defaults {' '.join(args.overrides)}; threads={threads}; "
+          f"num_envs={cfg['num_envs']}, steps_per_env={cfg['ppo']['steps_per_env']}, controller={cfg['controller']['name']}, "
+          f"snake={cfg['snake']['segments']}x{cfg['snake']['nodes']}", flush=True)
+    ref_rod = time_pyelastica(args.seconds)
+    ref = ref_rod / 500
+    print(f"{'PyElastica 1.0.0, 1 rod, 1 process':<44} {ref:>10.1f} env steps/s  ({ref_rod:.3g} rod-substeps/s)",
+          flush=True)
+    env = time_env(cfg, args.env_steps)
+    print(f"{'bare env, B=' + str(cfg['num_envs']) + ', random actions':<44} {env:>10.0f} env steps/s  "
+          f"{env / ref:6.1f}x", flush=True)
+    tr = time_training(cfg, args.warmup, args.iterations)
+    total = tr["collect_s"] + tr["update_s"]
+    print(f"{'training (' + tr['kernel'] + ' kernel)':<44} {tr['fps']:>10.0f} frames/s     {tr['fps'] / ref:6.1f}x")
+    print(f"  per iteration of {tr['frames_per_iteration']} frames: collecting {tr['collect_s']:.2f} s "
+          f"({tr['collect_s'] / total:.0%}), PPO update {tr['update_s']:.2f} s ({tr['update_s'] / total:.0%})")
+    print(f"train_speedup_vs_pyelastica: {tr['fps'] / ref:.1f}")
+
+
+if __name__ == "__main__":
+    main()
