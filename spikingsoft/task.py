@@ -34,7 +34,7 @@ from .physics.stepper import SimParams
 log = logging.getLogger(__name__)
 
 
-KERNELS = ("auto", "fused", "torch")
+KERNELS = ("auto", "fused", "cuda_graph", "torch")
 
 
 @dataclass(frozen=True)
@@ -58,8 +58,9 @@ class TaskConfig:
     compile: bool = True
     """torch.compile the torch inner substep (10-60 s the first time per dtype)."""
     kernel: str = "auto"
-    """Inner loop: `fused` (one C++ call per env step, CPU), `torch` (`control_substep` per substep, compiled if
-    `compile`), or `auto` (fused where it can run, else torch). Recorded (traced) steps always take the torch path."""
+    """Inner loop: `fused` (one C++ call per env step, CPU), `cuda_graph` (the compiled substeps of a step captured
+    as one CUDA graph), `torch` (`control_substep` once per substep, compiled if `compile`), or `auto` (fused on
+    CPU, cuda_graph on CUDA, torch where those cannot run)."""
 
     def __post_init__(self) -> None:
         if self.kernel not in KERNELS:
@@ -114,6 +115,12 @@ def control_substep(ls: LoopState, prep: tuple[Tensor, ...], target: Tensor, sim
     )
 
 
+def _bound_step(inner, sim: SimParams, snake: Snake, controller: Controller, success_radius: float,
+                ls: LoopState, prep: tuple[Tensor, ...], target: Tensor) -> LoopState:
+    """`inner` (control_substep, compiled or not) with the task's constants bound: (ls, prep, target) -> ls."""
+    return inner(ls, prep, target, sim, snake, controller, success_radius)
+
+
 class StepResult(NamedTuple):
     obs: Tensor
     """(B, obs_dim)."""
@@ -152,7 +159,9 @@ class TargetReaching:
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(seed)
         self._inner = maybe_compiled(control_substep, enable=cfg.compile, device=self.device)
-        self._fused = self._fused_loop(cfg.kernel)
+        self._kernel, self._whole = self._whole_step_loop(cfg.kernel)
+        self._fused = self._whole if self._kernel == "fused" else None
+        """The fused loop also runs traced steps, in chunks between samples."""
         B, m = num_envs, snake_cfg.segments
         like = torch.zeros((), dtype=dtype, device=self.device)
         self.rod = self.snake.initial_state(B)
@@ -168,27 +177,45 @@ class TargetReaching:
         self.torque = torch.zeros(m, B, dtype=dtype, device=self.device)
         self.reset()
 
-    def _fused_loop(self, kernel: str):
-        """The fused inner loop for `kernel` ('auto' falls back to torch, with a log line, where it cannot run)."""
+    def _whole_step_loop(self, kernel: str):
+        """(name, loop) for `kernel`: a loop object running a whole env step per call (FusedLoop on CPU, GraphedLoop
+        on CUDA), or ('torch', None) for one compiled substep per call. 'auto' picks fused on CPU and cuda_graph on
+        CUDA, falling back to torch (with a log line) where those cannot run."""
+        if kernel == "auto":
+            kernel = "cuda_graph" if self.device.type == "cuda" else "fused"
+            fallback = True
+        else:
+            fallback = False
         if kernel == "torch":
-            return None
+            return "torch", None
+        if kernel == "cuda_graph":
+            if self.device.type != "cuda":
+                raise ConfigError(f"env.kernel=cuda_graph needs device=cuda (device is {self.device}); use "
+                                  "env.kernel=auto.")
+            from functools import partial
+
+            from .fused.cuda_graph import GraphedLoop
+
+            step = partial(_bound_step, self._inner, self.snake.params, self.snake, self.controller,
+                           self.cfg.success_radius)
+            return "cuda_graph", GraphedLoop(step)
         from .fused import BuildError, FusedLoop, unsupported_reason
 
         reason = unsupported_reason(self.snake, self.controller)
         if reason is None:
             try:
-                return FusedLoop(self.snake, self.controller, self.cfg.success_radius)
+                return "fused", FusedLoop(self.snake, self.controller, self.cfg.success_radius)
             except BuildError as e:
                 reason = f"it could not be built here ({e})"
-        if kernel == "fused":
+        if not fallback:
             raise ConfigError(f"env.kernel=fused cannot run: {reason}; use env.kernel=torch or auto.")
         log.info("env.kernel=auto: using the torch inner loop because %s", reason)
-        return None
+        return "torch", None
 
     @property
     def kernel(self) -> str:
-        """The inner loop in use: 'fused' or 'torch'."""
-        return "fused" if self._fused is not None else "torch"
+        """The inner loop in use: 'fused', 'cuda_graph' or 'torch'."""
+        return self._kernel
 
     # --- sizes -------------------------------------------------------------------------------------------------
     @property
@@ -255,8 +282,8 @@ class TargetReaching:
         sim, snake, ctrl, r = self.snake.params, self.snake, self.controller, self.cfg.success_radius
         reached_before = self.reached
         tr: dict[str, list[Tensor]] | None = {} if trace is not None else None
-        if tr is None and self._fused is not None:
-            ls = self._fused.run(ls, prep, self.target, self.substeps)
+        if tr is None and self._whole is not None:
+            ls = self._whole.run(ls, prep, self.target, self.substeps)
         else:
             chunk = math.gcd(trace_every, signal_every) if self._fused is not None else 1
             done = 0

@@ -162,7 +162,8 @@ def test_task_kernel_choice_and_errors():
     task = build_task({"num_envs": 4})
     assert task.kernel == "fused"
     assert build_task({"num_envs": 4, "env": {"kernel": "torch"}}).kernel == "torch"
-    with pytest.raises(ConfigError, match=r"env.kernel='cuda' is not valid; accepted: auto, fused, torch\."):
+    with pytest.raises(ConfigError,
+                       match=r"env.kernel=.cuda. is not valid; accepted: auto, fused, cuda_graph, torch\."):
         build_task({"num_envs": 4, "env": {"kernel": "cuda"}})
     static = {"num_envs": 4, "snake": {"static_mu": [0.1, 0.1, 0.1]}}
     assert build_task(static).kernel == "torch"  # auto falls back
