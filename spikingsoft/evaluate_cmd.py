@@ -91,7 +91,9 @@ def evaluate_one(run_cfg: dict, c: dict, actor_state: dict | None, label: str, o
     else:
         lo, hi = task.controller.action_bounds
         hidden = list(run_cfg.get("ppo", {}).get("hidden", [64, 64]))
-        actor, _, _ = make_actor_critic(task.obs_dim, task.action_dim, lo, hi, hidden, task.dtype, task.device)
+        obs_norm = run_cfg.get("ppo", {}).get("obs_norm", "diag")
+        actor, _, _ = make_actor_critic(task.obs_dim, task.action_dim, lo, hi, hidden, task.dtype, task.device,
+                                        obs_norm=obs_norm)
         actor.load_state_dict(actor_state)
         actor.eval()
         policy = actor_policy(actor)

@@ -1,23 +1,29 @@
 """Rerun recordings of evaluated episodes: one `.rrd` file per run, one recording (explicit id) per episode.
 
-Entities, on the `sim_time` timeline (seconds):
+Entities, on the `sim_time` timeline (seconds), at the rates evaluate.py's `record_every` (`trace_every`) and
+`record_signals_every` (`signal_every`) set:
 
 | entity | archetype | rate |
 |---|---|---|
 | `world/snake/body` | LineStrips3D: the centreline, drawn with the rod's radius | every `trace_every` substeps |
-| `world/snake/nodes` | Points3D, small markers on the body | same |
-| `world/snake/head_path` | LineStrips3D: the head's path so far | same |
+| `world/snake/nodes` | Points3D, small markers on the body (one static radius) | same |
+| `world/snake/head_path` | LineStrips3D: the head's path so far, a point every 0.1 s plus the head | every 0.5 s |
 | `world/target` | Ellipsoids3D, the target's radius (static) | |
-| `signals/membrane`, `signals/u_n`, `signals/u_p` (dts) | Scalars, one series per segment | every substep |
-| `signals/spikes` (dts) | SeriesPoints at ±1, NaN where silent | every substep |
-| `signals/torque` | Scalars, N·m per segment | every substep |
-| `signals/cpg_extensor`, `signals/cpg_flexor` (cpg) | Scalars | every substep |
+| `signals/membrane`, `signals/u_n`, `signals/u_p` (dts) | Scalars, per segment | every `signal_every` substeps |
+| `signals/spikes` (dts) | SeriesPoints at ±1, NaN where silent | same |
+| `signals/torque` | Scalars, N·m per segment | same |
+| `signals/cpg_extensor`, `signals/cpg_flexor` (cpg) | Scalars | same |
 | `signals/head_distance`, `signals/reward` | Scalars | every env step |
 | `episode` | TextLog: target, outcome | static |
 
-A blueprint saved in the file opens the 3D view beside the time series. Whole episodes are sent with
-`send_columns`. Episodes are written to temporary files and merged into the final file by `rerun rrd merge`, then
-renamed into place: a recording file is complete or absent.
+The head path is re-sent whole at each update, so its cost grows with (duration / `HEAD_PATH_EVERY`) x (duration /
+`HEAD_PATH_SPACING`): about 25 000 points for 50 s, against 12.5 M when it was re-sent at every body frame.
+
+A blueprint saved in the file opens the 3D view beside the time series, each plot's Y range fitted to its signal
+(`panel_ranges`). The viewer keeps one blueprint per application id, shared by all the recordings of a file, so a
+`Recorder` writes one blueprint whose ranges cover every episode of the file; `write_episode` on its own embeds one
+fitted to its episode. Whole episodes are sent with `send_columns`. Episodes are written to temporary files and
+merged into the final file by `rerun rrd merge`, then renamed into place: a recording file is complete or absent.
 """
 
 from __future__ import annotations
@@ -36,9 +42,102 @@ SNAKE_RADIUS = 0.25
 """The rod's radius, m: the body is drawn this thick, the target this size."""
 NODE_MARKER = 0.08
 """Radius of the node markers, m (smaller than the rod, so the body stays visible)."""
+HEAD_PATH_EVERY = 0.5
+"""Seconds between updates of the head path (one env step at the default 2 Hz)."""
+HEAD_PATH_SPACING = 0.1
+"""Seconds between the head path's points (the current head is always its last point)."""
+SPIKE_RANGE = (-1.2, 1.2)
+BODY_CHUNK_ROWS = 200
+"""Body frames per chunk of `world/snake/body`: `rerun rrd verify` takes time quadratic in a LineStrips3D chunk's
+rows (4.4 s for one chunk of 5000 frames, 0.1 s in chunks of 100)."""
+
+_EPS = 1e-6
 
 
-def _blueprint(rrb, controller: str):
+def head_path(t: np.ndarray, head: np.ndarray, every: float = HEAD_PATH_EVERY,
+              spacing: float = HEAD_PATH_SPACING) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The head's path so far at a few of the body frames: (frame indices (R,), R strips (n_r, 3)).
+
+    t (T,) are the body frames' times, head (T, 3) the head's positions. The path is updated at the last frame of
+    each `every`-second interval (so at the episode's last frame); its points are the first frame and the last frame
+    of each `spacing`-second interval before the update, then the head at the update."""
+    t = np.asarray(t, dtype=np.float64)
+    if len(t) == 0:
+        return np.zeros(0, dtype=np.int64), []
+    rows = np.flatnonzero(np.diff(np.ceil(t / every - _EPS), append=np.inf) != 0)
+    keep = np.flatnonzero(np.diff(np.ceil(t / spacing - _EPS), append=np.inf) != 0)
+    keep = np.union1d([0], keep)
+    strips = [np.concatenate((head[keep[keep < r]], head[r:r + 1])) for r in rows]
+    return rows, strips
+
+
+# --- the plots' Y ranges -----------------------------------------------------------------------------------------
+_SIGNALS = ("membrane", "u_n", "u_p", "spikes", "torque", "cpg_extensor", "cpg_flexor", "head_distance", "reward")
+
+
+def signal_extremes(ep: dict) -> dict[str, tuple[float, float]]:
+    """The finite min and max of each signal of an episode trace that has any finite value."""
+    out = {}
+    for key in _SIGNALS:
+        if key in ep:
+            v = np.asarray(ep[key], dtype=np.float64).ravel()
+            v = v[np.isfinite(v)]
+            if v.size:
+                out[key] = (float(v.min()), float(v.max()))
+    return out
+
+
+def _merge_extremes(a: dict, b: dict) -> dict:
+    out = dict(a)
+    for k, (lo, hi) in b.items():
+        out[k] = (min(lo, out[k][0]), max(hi, out[k][1])) if k in out else (lo, hi)
+    return out
+
+
+def _padded(lo: float, hi: float, margin: float = 0.05) -> tuple[float, float]:
+    pad = margin * (hi - lo) if hi > lo else margin * max(abs(hi), 1.0)
+    return lo - pad, hi + pad
+
+
+def panel_ranges(*episodes: dict, extremes: dict | None = None) -> dict[str, tuple[float, float]]:
+    """Y ranges (lo, hi) of the time-series panels that hold the signals of all the given episode traces (or of
+    `signal_extremes` already taken), keyed by panel: `head_distance` [0, 1.05 max], `reward` [min, max] + 5%,
+    `torque` +-1.1 max|torque|, `membrane_and_thresholds` (membrane, u_n, u_p) and `cpg` [min, max] + 5%, `spikes`
+    [-1.2, 1.2]. A panel whose signals are absent (or all non-finite) gets no range (the viewer fits it)."""
+    ext = dict(extremes or {})
+    for ep in episodes:
+        ext = _merge_extremes(ext, signal_extremes(ep))
+    out: dict[str, tuple[float, float]] = {}
+
+    def union(keys):
+        got = [ext[k] for k in keys if k in ext]
+        return (min(g[0] for g in got), max(g[1] for g in got)) if got else None
+
+    if "head_distance" in ext:
+        hi = max(ext["head_distance"][1], 0.0)
+        out["head_distance"] = (0.0, 1.05 * hi if hi > 0 else 1.0)
+    if "reward" in ext:
+        out["reward"] = _padded(*ext["reward"])
+    if "torque" in ext:
+        a = max(abs(ext["torque"][0]), abs(ext["torque"][1]))
+        a = 1.1 * a if a > 0 else 1.0
+        out["torque"] = (-a, a)
+    if (m := union(("membrane", "u_n", "u_p"))) is not None:
+        out["membrane_and_thresholds"] = _padded(*m)
+    if "spikes" in ext:
+        out["spikes"] = SPIKE_RANGE
+    if (c := union(("cpg_extensor", "cpg_flexor"))) is not None:
+        out["cpg"] = _padded(*c)
+    return out
+
+
+def _blueprint(rrb, controller: str, ranges: dict[str, tuple[float, float]] | None = None):
+    """The layout: the 3D view beside one plot per signal group; `ranges` (panel_ranges) fix the plots' Y axes."""
+    ranges = ranges or {}
+
+    def axis(key):
+        return rrb.ScalarAxis(range=ranges[key]) if key in ranges else None
+
     series = ["signals/torque", "signals/head_distance", "signals/reward"]
     if controller == "dts":
         series = ["signals/membrane_and_thresholds", "signals/spikes"] + series
@@ -46,15 +145,18 @@ def _blueprint(rrb, controller: str):
         series = ["signals/cpg"] + series
     views = []
     for s in series:
-        name = s.split("/")[-1].replace("_", " ")
-        if s == "signals/membrane_and_thresholds":
+        key = s.split("/")[-1]
+        name = key.replace("_", " ")
+        if key == "membrane_and_thresholds":
             views.append(rrb.TimeSeriesView(name="membrane potential and thresholds", origin="signals",
-                                            contents=["signals/membrane/**", "signals/u_n/**", "signals/u_p/**"]))
-        elif s == "signals/cpg":
+                                            contents=["signals/membrane/**", "signals/u_n/**", "signals/u_p/**"],
+                                            axis_y=axis(key)))
+        elif key == "cpg":
             views.append(rrb.TimeSeriesView(name="cpg", origin="signals",
-                                            contents=["signals/cpg_extensor/**", "signals/cpg_flexor/**"]))
+                                            contents=["signals/cpg_extensor/**", "signals/cpg_flexor/**"],
+                                            axis_y=axis(key)))
         else:
-            views.append(rrb.TimeSeriesView(name=name, origin=s))
+            views.append(rrb.TimeSeriesView(name=name, origin=s, axis_y=axis(key)))
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(name="snake", origin="world", eye_controls=rrb.EyeControls3D(
@@ -64,28 +166,32 @@ def _blueprint(rrb, controller: str):
     )
 
 
-def write_episode(path: str | Path, ep: dict, recording_id: str) -> None:
-    """One episode trace (evaluation._episode_trace) as one recording in its own .rrd file."""
+def write_episode(path: str | Path, ep: dict, recording_id: str, blueprint: bool = True) -> None:
+    """One episode trace (evaluation._episode_trace) as one recording in its own .rrd file, with a default blueprint
+    fitted to it unless `blueprint` is false (a Recorder writes one for the whole file)."""
     import rerun as rr
     import rerun.blueprint as rrb
 
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
-    rec.save(str(path), default_blueprint=_blueprint(rrb, ep["controller"]))
+    rec.save(str(path), default_blueprint=_blueprint(rrb, ep["controller"], panel_ranges(ep)) if blueprint else None)
     m = ep["torque"].shape[1]
     seg_names = [f"segment {s}" for s in range(m)]
-    t_body = rr.TimeColumn("sim_time", duration=ep["body_time"])
+    t_body = ep["body_time"]
     x = ep["node_positions"]  # (T, N+1, 3)
     T, n_nodes = x.shape[:2]
     rec.log("world/snake/body", rr.LineStrips3D.from_fields(radii=[SNAKE_RADIUS], colors=[[90, 110, 220]]),
             static=True)
-    rec.send_columns("world/snake/body", indexes=[t_body], columns=rr.LineStrips3D.columns(strips=list(x)))
-    rec.send_columns("world/snake/nodes", indexes=[t_body],
-                     columns=rr.Points3D.columns(positions=x.reshape(-1, 3),
-                                                 radii=np.full(T * n_nodes, NODE_MARKER)).partition(
-                         np.full(T, n_nodes)))
-    head = x[:, 0]
-    rec.send_columns("world/snake/head_path", indexes=[t_body],
-                     columns=rr.LineStrips3D.columns(strips=[head[: i + 1] for i in range(T)]))
+    for a in range(0, T, BODY_CHUNK_ROWS):
+        b = a + BODY_CHUNK_ROWS
+        rec.send_columns("world/snake/body", indexes=[rr.TimeColumn("sim_time", duration=t_body[a:b])],
+                         columns=rr.LineStrips3D.columns(strips=list(x[a:b])))
+    rec.log("world/snake/nodes", rr.Points3D.from_fields(radii=[NODE_MARKER]), static=True)
+    rec.send_columns("world/snake/nodes", indexes=[rr.TimeColumn("sim_time", duration=t_body)],
+                     columns=rr.Points3D.columns(positions=x.reshape(-1, 3)).partition(np.full(T, n_nodes)))
+    rows, strips = head_path(t_body, x[:, 0])
+    if len(rows):
+        rec.send_columns("world/snake/head_path", indexes=[rr.TimeColumn("sim_time", duration=t_body[rows])],
+                         columns=rr.LineStrips3D.columns(strips=strips))
     tx, ty = ep["target"]
     rec.log("world/target", rr.Ellipsoids3D(centers=[[tx, ty, 0.0]], half_sizes=[[SNAKE_RADIUS] * 3],
                                              colors=[[220, 40, 40]], fill_mode="solid"), static=True)
@@ -121,19 +227,28 @@ class Recorder:
         self.label = label
         self.tmp = Path(tempfile.mkdtemp(prefix=".rrd_", dir=self.path.parent))
         self.parts: list[Path] = []
+        self.controller: str | None = None
+        self.extremes: dict[str, tuple[float, float]] = {}
+        """The signals' extremes over the episodes so far: the blueprint's ranges cover them all."""
 
     def add(self, index: int, ep: dict) -> None:
         part = self.tmp / f"episode_{index:05d}.rrd"
-        write_episode(part, ep, recording_id=f"{self.label}_episode_{index:05d}")
+        write_episode(part, ep, recording_id=f"{self.label}_episode_{index:05d}", blueprint=False)
         self.parts.append(part)
+        self.controller = self.controller or ep["controller"]
+        self.extremes = _merge_extremes(self.extremes, signal_extremes(ep))
 
     def close(self) -> Path | None:
         try:
             if not self.parts:
                 return None
+            import rerun.blueprint as rrb
+
+            bp = self.tmp / "blueprint.rbl"
+            _blueprint(rrb, self.controller, panel_ranges(extremes=self.extremes)).save(APP_ID, str(bp))
             out = self.tmp / "merged.rrd"
             env = {**os.environ, "RERUN_ANALYTICS": "0", "RUST_LOG": "warn"}
-            r = subprocess.run([*rerun_cli(), "rrd", "merge", *map(str, self.parts), "-o", str(out)],
+            r = subprocess.run([*rerun_cli(), "rrd", "merge", str(bp), *map(str, self.parts), "-o", str(out)],
                                capture_output=True, text=True, env=env)
             if r.returncode != 0:
                 raise RuntimeError(f"rerun rrd merge failed: {r.stderr.strip()[-500:]}")

@@ -28,7 +28,7 @@ from ..env import SnakeEnv
 from ..errors import ConfigError
 from ..settings import from_dict, whole_number
 from . import checkpoint as ckpt_io
-from .networks import make_actor_critic
+from .networks import OBS_NORMS, make_actor_critic
 
 log = logging.getLogger(__name__)
 
@@ -68,6 +68,9 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     reward_scale: float = 0.01
     hidden: tuple[int, ...] = (64, 64)
+    obs_norm: str = "diag"
+    """Observation normaliser (networks.RunningNorm): `diag` or `whiten`. The dataclass default is what
+    checkpoints written before this setting existed used; conf/ppo/default.yaml sets the recipe's choice."""
     checkpoint_every: int = 10
 
     @classmethod
@@ -85,6 +88,8 @@ class PPOConfig:
             raise ConfigError(f"ppo.gamma={c.gamma} is not valid: it must lie in (0, 1].")
         if not 0 <= c.lmbda <= 1:
             raise ConfigError(f"ppo.lmbda={c.lmbda} is not valid: it must lie in [0, 1].")
+        if c.obs_norm not in OBS_NORMS:
+            raise ConfigError(f"ppo.obs_norm={c.obs_norm!r} is not valid; accepted: {', '.join(OBS_NORMS)}.")
         if c.lr_schedule not in LR_SCHEDULES:
             raise ConfigError(f"ppo.lr_schedule={c.lr_schedule!r} is not valid; accepted: {', '.join(LR_SCHEDULES)}.")
         if not 0 < c.lr_min <= c.lr_max:
@@ -115,7 +120,8 @@ class Trainer:
         self.env.set_seed(seed)
         lo, hi = self.task.controller.action_bounds
         self.actor, self.critic, self.norm = make_actor_critic(
-            self.task.obs_dim, self.task.action_dim, lo, hi, list(self.ppo.hidden), self.task.dtype, self.task.device
+            self.task.obs_dim, self.task.action_dim, lo, hi, list(self.ppo.hidden), self.task.dtype, self.task.device,
+            obs_norm=self.ppo.obs_norm,
         )
         self.loss = ClipPPOLoss(
             self.actor, self.critic, clip_epsilon=self.ppo.clip_epsilon, entropy_coeff=self.ppo.entropy_coeff,

@@ -1,0 +1,85 @@
+"""Shipped policies (pretrained/) and the checkpoint -> policy loader used with the gymnasium adapter."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import spikingsoft.gym_env  # noqa: F401  (registers the id)
+from spikingsoft.errors import ConfigError
+from spikingsoft.pretrained import PRETRAINED, load_policy, resolve, shipped
+from spikingsoft.training.ppo import Trainer
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("run")
+    cfg = {"controller": {"name": "dts"}, "snake": {"segments": 3, "nodes": 3}, "env": {"compile": False},
+           "ppo": {"total_frames": 16, "steps_per_env": 4, "time_limit": 1.0, "epochs": 1, "minibatch_size": 8,
+                   "obs_norm": "whiten"},
+           "num_envs": 4, "dtype": "float32", "seed": 0}
+    Trainer(cfg, d).train(progress=False)
+    return d
+
+
+def test_loaded_policy_drives_the_gym_adapter(smoke_run):
+    policy = load_policy(smoke_run)
+    envs = gym.make_vec("SpikingSoft/Snake-v0", num_envs=3, env_params={"control_hz": 20.0, "time_limit": 0.2})
+    obs, _ = envs.reset(seed=0)
+    a = policy(obs)
+    assert isinstance(a, np.ndarray) and a.shape == (3, 6) and a.dtype == np.float32
+    assert envs.action_space.contains(a)
+    np.testing.assert_array_equal(a, policy(obs))  # deterministic
+    obs, rew, term, trunc, info = envs.step(a)
+    assert rew.shape == (3,)
+    t = policy(torch.as_tensor(obs))
+    assert isinstance(t, torch.Tensor) and t.shape == (3, 6)
+    with pytest.raises(ValueError, match=r"observations must be \(batch, 23\)"):
+        policy(obs[:, :5])
+
+
+def test_unknown_policy_name_is_one_sentence():
+    with pytest.raises(ConfigError, match=r"no policy named 'nope_9x9': give a run folder, a checkpoint.pt or a "
+                                          r"shipped name \("):
+        resolve("nope_9x9")
+
+
+INDEX = PRETRAINED / "index.json"
+
+
+def test_every_shipped_policy_is_indexed_and_small():
+    names = shipped()
+    assert names, "pretrained/ ships no policy"
+    index = json.loads(INDEX.read_text())
+    assert sorted(index) == names
+    for name in names:
+        assert (PRETRAINED / name / "checkpoint.pt").stat().st_size < 400_000
+        entry = index[name]
+        for key in ("controller", "snake", "frames", "success", "command", "episodes"):
+            assert key in entry, (name, key)
+
+
+@pytest.mark.parametrize("name", shipped())
+def test_shipped_policy_evaluates_like_its_index_says(name, tmp_path):
+    """evaluate.py checkpoint=pretrained/NAME on the index's first episodes gives its recorded outcomes."""
+    entry = json.loads(INDEX.read_text())[name]
+    policy = load_policy(name)
+    assert policy.identity["controller"] == entry["controller"] and policy.identity["snake"] == entry["snake"]
+    n = len(entry["first_episodes"])
+    r = subprocess.run([sys.executable, str(ROOT / "evaluate.py"), f"checkpoint=pretrained/{name}", f"episodes={n}",
+                        f"batch={n}", "threads=1", f"eval_seed={entry['eval_seed']}", f"hydra.run.dir={tmp_path}"],
+                       capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    m = json.loads((tmp_path / "metrics.json").read_text())["runs"][0]["metrics"]
+    got = [int(x) for x in (tmp_path / f"episodes_{entry['label']}.csv").read_text().splitlines()[1:]
+           for x in [x.split(",")[3]]]
+    # the outcome of each of these episodes, as committed (a different CPU's round-off may flip a close call)
+    assert sum(a == b for a, b in zip(got, entry["first_episodes"])) >= n - 1, (got, entry["first_episodes"])
+    assert m["episodes"] == n
