@@ -45,6 +45,18 @@ def test_smoke_run_writes_checkpoint_and_logs(tmp_path):
     assert any((tmp_path / "logs" / "tensorboard").rglob("events.out.tfevents*"))
 
 
+def test_snapshots_are_kept_at_their_frame_marks_and_whitening_trains(tmp_path):
+    cfg = tiny_cfg(total=48)
+    cfg["ppo"].update(snapshots=[16, 40], obs_norm="whiten", lr_schedule="kl")
+    Trainer(cfg, tmp_path).train(progress=False)
+    # 16 frames per iteration: mark 16 is passed by iteration 1 (16 frames), mark 40 by iteration 3 (48 frames)
+    assert sorted(p.name for p in (tmp_path / "snapshots").iterdir()) == ["checkpoint_16.pt", "checkpoint_48.pt"]
+    snap = ckpt_io.load(tmp_path / "snapshots" / "checkpoint_16.pt")
+    assert snap["frames"] == 16 and "W" in {k.split(".")[-1] for k in snap["actor"]}
+    s = read_scalars(tmp_path)
+    assert "kl_approx" in s and "lr" in s
+
+
 def test_resume_continues_and_same_seed_reproduces(tmp_path):
     a = Trainer(tiny_cfg(total=32), tmp_path / "a")
     a.train(progress=False)

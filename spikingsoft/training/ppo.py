@@ -72,6 +72,9 @@ class PPOConfig:
     """Observation normaliser (networks.RunningNorm): `diag` or `whiten`. The dataclass default is what
     checkpoints written before this setting existed used; conf/ppo/default.yaml sets the recipe's choice."""
     checkpoint_every: int = 10
+    snapshots: tuple[int, ...] = ()
+    """Frame counts at which a copy of the checkpoint is kept as snapshots/checkpoint_<frames>.pt (the first
+    iteration at or past each), for success-against-frames curves."""
 
     @classmethod
     def from_dict(cls, d: dict) -> "PPOConfig":
@@ -100,6 +103,8 @@ class PPOConfig:
         if c.loss_critic_type not in CRITIC_LOSSES:
             raise ConfigError(f"ppo.loss_critic_type={c.loss_critic_type!r} is not valid; accepted: "
                               f"{', '.join(CRITIC_LOSSES)}.")
+        for f in c.snapshots:
+            whole_number(f, "ppo.snapshots", 1)
         if not (c.hidden and all(h >= 1 for h in c.hidden)):
             raise ConfigError(f"ppo.hidden={list(c.hidden)} is not valid: it needs one or more layer widths >= 1.")
         return c
@@ -164,6 +169,12 @@ class Trainer:
     def save(self) -> Path:
         return ckpt_io.save_atomic(self.state(), self.run_dir / ckpt_io.FILENAME)
 
+    def _snapshot(self, frames_before: int) -> None:
+        """Keep snapshots/checkpoint_<frames>.pt for each ppo.snapshots mark this iteration passed."""
+        for mark in self.ppo.snapshots:
+            if frames_before < mark <= self.frames:
+                ckpt_io.save_atomic(self.state(), self.run_dir / "snapshots" / f"checkpoint_{self.frames}.pt")
+
     def _restore(self, ck: dict) -> None:
         self.actor.load_state_dict(ck["actor"])
         self.critic.load_state_dict(ck["critic"])
@@ -204,6 +215,7 @@ class Trainer:
             logger.log(self.iteration, metrics)
             if self.iteration % self.ppo.checkpoint_every == 0 or self.frames >= self.ppo.total_frames:
                 self.save()
+            self._snapshot(self.frames - data.numel())
             bar.update(data.numel())
             bar.set_postfix(reward=f"{metrics['episode_reward']:.0f}", success=f"{metrics['success_rate']:.0%}",
                             destroyed=f"{metrics['destruction_rate']:.0%}", fps=f"{metrics['fps']:.0f}")
