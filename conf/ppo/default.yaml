@@ -21,4 +21,4 @@ lr_schedule: fixed       # fixed, or kl: adapt lr to keep the approximate KL nea
 desired_kl: 0.01
 lr_min: 1.0e-5
 lr_max: 1.0e-2
-obs_norm: diag           # observation normaliser: diag (per feature) or whiten (running-covariance ZCA)
+obs_norm: whiten         # observation normaliser: whiten (running-covariance ZCA; turns are learnt) or diag (per feature)
