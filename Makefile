@@ -3,6 +3,7 @@ PY ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+DEMO_SEED ?= 2024
 
 .PHONY: setup demo sim-demo test bench clean
 
@@ -18,11 +19,15 @@ $(STAMP): $(BIN)/python pyproject.toml
 
 setup: $(STAMP)
 
-# The whole path at a small size: a short dts 3x3 training, an evaluation of 16 episodes (50 s each), a recording.
+# The whole path at a small size: a short dts 3x3 training and its evaluation (it proves the pipeline runs), then
+# the shipped SpikingSoft policy on 8 targets (50 s each) with 2 recorded episodes, checked by rerun rrd verify.
 demo: setup
 	$(BIN)/python train.py ppo=smoke hydra.run.dir=outputs/demo/train
-	$(BIN)/python evaluate.py checkpoint=outputs/demo/train episodes=16 batch=16 record=2 hydra.run.dir=outputs/demo/eval
-	@echo "demo artefacts: outputs/demo/train (checkpoint.pt, training_curves.png, logs/), outputs/demo/eval (table.md, metrics.json, recording_*.rrd)"
+	$(BIN)/python evaluate.py checkpoint=outputs/demo/train episodes=8 batch=8 hydra.run.dir=outputs/demo/eval
+	$(BIN)/python evaluate.py checkpoint=pretrained/dts_3x3 episodes=8 batch=8 record=2 eval_seed=$(DEMO_SEED) \
+		hydra.run.dir=outputs/demo/pretrained
+	$(BIN)/rerun rrd verify outputs/demo/pretrained/recording_*.rrd
+	@echo "demo artefacts: outputs/demo/train (checkpoint.pt, training_curves.png, logs/), outputs/demo/eval (the smoke run's table.md, metrics.json), outputs/demo/pretrained (the shipped policy's table.md, metrics.json, recording_*.rrd: open with $(BIN)/rerun FILE)"
 
 sim-demo: setup
 	$(BIN)/python -m spikingsoft.physics.demo

@@ -74,3 +74,75 @@ def load_policy(name: str | Path, device: str = "cpu") -> Callable:
     policy.identity = ck["identity"]
     policy.config = cfg
     return policy
+
+
+# --- shipping a policy (maintainers) ---------------------------------------------------------------------------
+
+INDEX_JSON = PRETRAINED / "index.json"
+INDEX_MD = PRETRAINED / "INDEX.md"
+CHECK_EPISODES = 8
+"""The index keeps the outcomes of this many episodes (eval_seed 2024) for the test that re-evaluates each policy."""
+
+
+def add(name: str, run: str | Path, evaluation: str | Path, command: str) -> dict:
+    """Ship `run`'s checkpoint as pretrained/<name>/checkpoint.pt with its 1000-target evaluation
+    (`evaluation`: the metrics.json evaluate.py wrote for it) and the training command, then rewrite the index.
+
+    The small check the tests repeat (CHECK_EPISODES episodes of eval_seed 2024) is run here and stored.
+    """
+    import json
+    import shutil
+    import subprocess
+    import sys
+    import tempfile
+
+    src = ckpt_io.resolve(run)
+    ck = ckpt_io.load(src)
+    summary = json.loads(Path(evaluation).read_text())
+    runs = summary["runs"]
+    if len(runs) != 1:
+        raise ConfigError(f"{evaluation} holds {len(runs)} runs; give the metrics.json of this run's evaluation.")
+    m = runs[0]["metrics"]
+    dst = PRETRAINED / name / ckpt_io.FILENAME
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(src, dst)
+    with tempfile.TemporaryDirectory() as d:
+        root = PRETRAINED.parent
+        subprocess.run([sys.executable, str(root / "evaluate.py"), f"checkpoint={dst}", f"episodes={CHECK_EPISODES}",
+                        f"batch={CHECK_EPISODES}", "eval_seed=2024", "threads=1", f"hydra.run.dir={d}"],
+                       check=True, cwd=root, capture_output=True)
+        check = json.loads((Path(d) / "metrics.json").read_text())["runs"][0]
+        rows = (Path(d) / f"episodes_{check['label']}.csv").read_text().splitlines()[1:]
+    index = json.loads(INDEX_JSON.read_text()) if INDEX_JSON.exists() else {}
+    ident = ck["identity"]
+    index[name] = {
+        "controller": ident["controller"], "snake": ident["snake"], "seed": ck["config"].get("seed", 0),
+        "frames": int(ck["frames"]), "episodes": int(m["episodes"]), "eval_seed": 2024,
+        "success": m["success_rate"], "game_time": m["game_time_mean"], "total_reward": m["total_reward_mean"],
+        "silence": m["silence_rate"], "command": command, "label": check["label"],
+        "first_episodes": [int(r.split(",")[3]) for r in rows],
+    }
+    INDEX_JSON.write_text(json.dumps(index, indent=1, sort_keys=True) + "\n")
+    lines = ["# Shipped policies", "",
+             "Each is the best seed of its configuration, evaluated on the 1000 fixed targets (eval_seed 2024, "
+             "50 s, deterministic policy). Use `evaluate.py checkpoint=pretrained/NAME` or "
+             "`spikingsoft.pretrained.load_policy(\"NAME\")`.", "",
+             "| name | what | frames | success | game time (s) | total reward | command |", "|---|---|---|---|---|---|---|"]
+    for k, e in sorted(index.items()):
+        lines.append(f"| `{k}` | {e['controller']} {e['snake']}, seed {e['seed']} | {e['frames']:.2e} | "
+                     f"{e['success']:.1%} | {e['game_time']:.1f} | {e['total_reward']:.0f} | `{e['command']}` |")
+    INDEX_MD.write_text("\n".join(lines) + "\n")
+    return index[name]
+
+
+if __name__ == "__main__":
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m spikingsoft.pretrained",
+                                 description="Ship a trained run as pretrained/NAME and update the index.")
+    ap.add_argument("name")
+    ap.add_argument("run", help="the run folder or checkpoint.pt")
+    ap.add_argument("evaluation", help="the metrics.json of its 1000-episode evaluation")
+    ap.add_argument("--command", required=True, help="the command that trained it")
+    a = ap.parse_args()
+    print(add(a.name, a.run, a.evaluation, a.command))

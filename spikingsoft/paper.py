@@ -1,0 +1,94 @@
+"""The paper's Tables I and II, and our evaluations beside them:
+
+    python -m spikingsoft.paper table1 EVAL/metrics.json [EVAL2/metrics.json ...] [--out results/table1/table.md]
+    python -m spikingsoft.paper table2 EVAL/metrics.json [...] [--out results/table2/table.md]
+
+Each metrics.json is what `evaluate.py` wrote (its `table` rows: one per method or snake size, mean ± std across
+seeds). Rows are matched to the paper's by label; a paper row we have not run shows "not run".
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+# (success %, ±), (game time s, ±), (total reward, ±), (silence %, ±); ± across the paper's five training seeds
+TABLE1 = {
+    "Random action": ((9.70, 2.28), (46.71, 10.19), (-13769.06, 9274.31), (0.0, None)),
+    "Vanilla with PPO": ((66.00, 6.71), (26.95, 17.60), (-2391.28, 3745.52), (0.0, None)),
+    "CPG controller with PPO": ((9.30, 3.13), (47.03, 9.90), (-4462.13, 3728.16), (13.46, 6.57)),
+    "SpikingSoft controller with PPO": ((87.60, 3.32), (18.96, 12.15), (-843.81, 799.27), (28.48, 8.63)),
+}
+TABLE2 = {
+    "3 node 1 segment": ((84.00, 2.16), (22.09, 13.05), (-920.43, 1072.01), (7.15, 4.06)),
+    "3 node 3 segment": ((89.33, 0.47), (19.24, 11.09), (-805.18, 669.44), (26.42, 7.57)),
+    "3 node 5 segment": ((79.33, 3.40), (23.01, 14.34), (-1043.82, 976.00), (49.59, 7.50)),
+    "6 node 3 segment": ((91.33, 0.94), (21.34, 9.88), (-1004.14, 770.97), (21.46, 5.14)),
+}
+PAPER = {"table1": ("Algorithm", TABLE1), "table2": ("Snake Size", TABLE2)}
+
+
+def _pm(value: float, spread: float | None, pct: bool) -> str:
+    f = (lambda v: f"{v:.2f}%") if pct else (lambda v: f"{v:.2f}")
+    return f(value) if spread is None else f"{f(value)} ± {f(spread)}"
+
+
+def _ours(m: dict) -> tuple[str, str, str, str, int]:
+    """Our row from evaluate.py's metrics (aggregated across seeds, or one run's with ± over episodes)."""
+    seeds = m.get("seeds", 1)
+    if seeds > 1:
+        return (_pm(100 * m["success_rate"], 100 * m["success_rate_seed_std"], True),
+                _pm(m["game_time_mean"], m["game_time_mean_seed_std"], False),
+                _pm(m["total_reward_mean"], m["total_reward_mean_seed_std"], False),
+                _pm(100 * m["silence_rate"], 100 * m["silence_rate_seed_std"], True), seeds)
+    return (_pm(100 * m["success_rate"], None, True), _pm(m["game_time_mean"], m["game_time_std"], False),
+            _pm(m["total_reward_mean"], m["total_reward_std"], False),
+            _pm(100 * m["silence_rate"], m.get("silence_rate_std", 0) * 100, True), 1)
+
+
+def compare(which: str, metrics_files: list[str | Path]) -> str:
+    """Markdown: each paper row with ours beneath it (seeds, success, game time, reward, silence)."""
+    first, paper = PAPER[which]
+    ours: dict[str, dict] = {}
+    episodes = set()
+    for f in metrics_files:
+        d = json.loads(Path(f).read_text())
+        episodes.add((d["episodes"], d["eval_seed"], d["time_limit"]))
+        for row in d["table"]:
+            ours[row["row"]] = row["metrics"]
+    lines = [f"| {first} | | training seeds | Success Rate ↑ | Game Time (s) ↓ | Total Reward ↑ | Silence Rate ↑ |",
+             "|---|---|---|---|---|---|---|"]
+    for label, (sr, gt, tr, si) in paper.items():
+        lines.append(f"| {label} | paper | 5 | {_pm(*sr, True)} | {_pm(*gt, False)} | {_pm(*tr, False)} | "
+                     f"{_pm(si[0], si[1], True)} |")
+        key = label if label in ours else next((k for k in ours if k.startswith(label)), None)
+        if key is None:
+            lines.append(f"| | **ours** | - | not run | | | |")
+            continue
+        o_sr, o_gt, o_tr, o_si, seeds = _ours(ours[key])
+        lines.append(f"| | **ours** | {seeds if label != 'Random action' else '-'} | {o_sr} | {o_gt} | {o_tr} | "
+                     f"{o_si} |")
+    notes = "; ".join(f"{e} episodes, eval_seed={s}, {t:g} s limit" for e, s, t in sorted(episodes))
+    return "\n".join(lines) + f"\n\nOurs: {notes}; ± is the std across training seeds where a row has several, " \
+                              "else over episodes. The paper's ± is across its five seeds.\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m spikingsoft.paper", description=__doc__.splitlines()[0])
+    ap.add_argument("which", choices=sorted(PAPER))
+    ap.add_argument("metrics", nargs="+", help="metrics.json files written by evaluate.py")
+    ap.add_argument("--out", help="write the table here too")
+    a = ap.parse_args(argv)
+    for f in a.metrics:
+        if not Path(f).is_file():
+            raise SystemExit(f"error: {f!r} is not a file: give the metrics.json files evaluate.py wrote.")
+    md = compare(a.which, a.metrics)
+    if a.out:
+        Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(a.out).write_text(md)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()

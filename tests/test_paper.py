@@ -1,0 +1,37 @@
+"""Our evaluations beside the paper's Tables I and II."""
+
+import json
+
+import pytest
+
+from spikingsoft.paper import compare, main
+
+
+def metrics_file(tmp_path, rows, name="metrics.json"):
+    p = tmp_path / name
+    p.write_text(json.dumps({"episodes": 1000, "eval_seed": 2024, "time_limit": 50.0, "table": rows}))
+    return p
+
+
+def test_ours_stand_under_the_papers_rows(tmp_path):
+    three_seeds = {"seeds": 3, "success_rate": 0.8, "success_rate_seed_std": 0.05, "game_time_mean": 20.0,
+                   "game_time_mean_seed_std": 1.5, "total_reward_mean": -900.0, "total_reward_mean_seed_std": 50.0,
+                   "silence_rate": 0.3, "silence_rate_seed_std": 0.02}
+    random = {"success_rate": 0.046, "game_time_mean": 48.1, "game_time_std": 8.0, "total_reward_mean": -9367.0,
+              "total_reward_std": 4000.0, "silence_rate": 0.0, "silence_rate_std": 0.0}
+    a = metrics_file(tmp_path, [{"row": "SpikingSoft controller with PPO", "metrics": three_seeds}])
+    b = metrics_file(tmp_path, [{"row": "Random action", "metrics": random}], "random.json")
+    md = compare("table1", [a, b]).splitlines()
+    i = md.index("| SpikingSoft controller with PPO | paper | 5 | 87.60% ± 3.32% | 18.96 ± 12.15 | -843.81 ± 799.27 | "
+                 "28.48% ± 8.63% |")
+    assert md[i + 1] == "| | **ours** | 3 | 80.00% ± 5.00% | 20.00 ± 1.50 | -900.00 ± 50.00 | 30.00% ± 2.00% |"
+    j = md.index("| Random action | paper | 5 | 9.70% ± 2.28% | 46.71 ± 10.19 | -13769.06 ± 9274.31 | 0.00% |")
+    assert md[j + 1] == "| | **ours** | - | 4.60% | 48.10 ± 8.00 | -9367.00 ± 4000.00 | 0.00% ± 0.00% |"
+    k = md.index("| CPG controller with PPO | paper | 5 | 9.30% ± 3.13% | 47.03 ± 9.90 | -4462.13 ± 3728.16 | "
+                 "13.46% ± 6.57% |")
+    assert md[k + 1] == "| | **ours** | - | not run | | | |"
+
+
+def test_missing_metrics_file_is_one_sentence(tmp_path):
+    with pytest.raises(SystemExit, match="is not a file: give the metrics.json files evaluate.py wrote"):
+        main(["table1", str(tmp_path / "nope.json")])
