@@ -1,0 +1,47 @@
+"""Copy finished training runs and their evaluation into a results folder, in the form the README describes.
+
+    python results/collect.py results/table1 EVAL_DIR RUN_DIR[=NAME] [RUN_DIR[=NAME] ...]
+
+For each run: results/<table>/runs/<NAME>/ gets checkpoint.pt, logs/csv/scalars/*.csv, training_curves.png and
+metrics.json (that run's entry of EVAL_DIR/metrics.json, which evaluate.py wrote for all of them together, plus
+the run's frames and training wall time from its CSV logs). EVAL_DIR's table.md, metrics.json and episodes CSVs are
+copied to results/<table>/evaluation/.
+"""
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from spikingsoft.training.logs import read_scalars  # noqa: E402
+
+
+def main(argv: list[str]) -> None:
+    out, ev, runs = Path(argv[0]), Path(argv[1]), argv[2:]
+    summary = json.loads((ev / "metrics.json").read_text())
+    by_ckpt = {str(Path(r["checkpoint"]).resolve().parent): r for r in summary["runs"] if r.get("checkpoint")}
+    (out / "evaluation").mkdir(parents=True, exist_ok=True)
+    for f in [ev / "table.md", ev / "metrics.json", *ev.glob("episodes_*.csv")]:
+        shutil.copy(f, out / "evaluation" / f.name)
+    for spec in runs:
+        src, _, name = spec.partition("=")
+        src = Path(src).resolve()
+        name = name or src.name
+        dst = out / "runs" / name
+        (dst / "logs" / "csv").mkdir(parents=True, exist_ok=True)
+        shutil.copy(src / "checkpoint.pt", dst / "checkpoint.pt")
+        shutil.copytree(src / "logs" / "csv" / "scalars", dst / "logs" / "csv" / "scalars", dirs_exist_ok=True)
+        if (src / "training_curves.png").exists():
+            shutil.copy(src / "training_curves.png", dst / "training_curves.png")
+        s = read_scalars(src)
+        entry = dict(by_ckpt.get(str(src), {}))
+        entry["frames"] = int(s["frames"][-1][1]) if s.get("frames") else None
+        entry["training_seconds"] = sum(v for _, v in s.get("collect_s", [])) + sum(v for _, v in s.get("update_s", []))
+        (dst / "metrics.json").write_text(json.dumps(entry, indent=2) + "\n")
+        print(f"{name}: {entry['frames']} frames, {entry['training_seconds'] / 60:.0f} min, "
+              f"success {entry.get('metrics', {}).get('success_rate')}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
