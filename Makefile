@@ -3,7 +3,8 @@ PY ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-DEMO_SEED ?= 13          # targets whose first two the shipped dts_3x3 reaches (6 of 8), so the recording shows it working
+# evaluation targets whose first two the shipped dts_3x3 reaches (6 of 8), so the recording shows it working
+DEMO_SEED ?= 13
 
 .PHONY: setup demo sim-demo test bench clean
 
