@@ -79,7 +79,7 @@ def validate(c: dict) -> None:
 def evaluate_one(run_cfg: dict, c: dict, actor_state: dict | None, label: str, out_dir: Path) -> dict:
     """Evaluate one policy on the shared targets; returns its summary (metrics + identity + files)."""
     from .recording import Recorder
-    from .training.networks import make_actor_critic
+    from .training.networks import trained_actor
 
     episodes = c["episodes"]
     env_cfg = {**run_cfg.get("env", {}), "time_limit": c["env"]["time_limit"],
@@ -89,14 +89,7 @@ def evaluate_one(run_cfg: dict, c: dict, actor_state: dict | None, label: str, o
     if actor_state is None:
         policy = random_policy(task, c["eval_seed"] + 1)
     else:
-        lo, hi = task.controller.action_bounds
-        hidden = list(run_cfg.get("ppo", {}).get("hidden", [64, 64]))
-        obs_norm = run_cfg.get("ppo", {}).get("obs_norm", "diag")
-        actor, _, _ = make_actor_critic(task.obs_dim, task.action_dim, lo, hi, hidden, task.dtype, task.device,
-                                        obs_norm=obs_norm)
-        actor.load_state_dict(actor_state)
-        actor.eval()
-        policy = actor_policy(actor)
+        policy = actor_policy(trained_actor(task, run_cfg, actor_state))
     targets = evaluation_targets(episodes, c["eval_seed"], task.cfg.target_center, task.cfg.target_radius)
     recorder = Recorder(out_dir / f"recording_{label}.rrd", label) if c["record"] else None
     from tqdm.auto import tqdm

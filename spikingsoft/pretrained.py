@@ -45,30 +45,21 @@ def resolve(name: str | Path) -> Path:
 
 def load_policy(name: str | Path, device: str = "cpu") -> Callable:
     """The deterministic policy of a checkpoint as `policy(obs) -> action` (numpy in, numpy out; or torch)."""
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
-    from tensordict import TensorDict
-
     from .config import build_task
-    from .training.networks import make_actor_critic
+    from .evaluation import actor_policy
+    from .training.networks import trained_actor
 
     ck = ckpt_io.load(resolve(name), map_location=device)
     cfg = ck["config"]
     task = build_task({**cfg, "device": device}, num_envs=1)
-    lo, hi = task.controller.action_bounds
-    ppo = cfg.get("ppo", {})
-    actor, _, _ = make_actor_critic(task.obs_dim, task.action_dim, lo, hi, list(ppo.get("hidden", [64, 64])),
-                                    task.dtype, task.device, obs_norm=ppo.get("obs_norm", "diag"))
-    actor.load_state_dict(ck["actor"])
-    actor.eval()
-    dtype = task.dtype
+    act = actor_policy(trained_actor(task, cfg, ck["actor"]))
 
     def policy(obs):
         as_numpy = isinstance(obs, np.ndarray)
-        x = torch.as_tensor(obs, dtype=dtype, device=device)
+        x = torch.as_tensor(obs, dtype=task.dtype, device=device)
         if x.ndim != 2 or x.shape[1] != task.obs_dim:
             raise ValueError(f"observations must be (batch, {task.obs_dim}), got {tuple(x.shape)}")
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            a = actor(TensorDict({"observation": x}, batch_size=x.shape[:1]))["action"]
+        a = act(x)
         return a.cpu().numpy().astype(np.float32) if as_numpy else a
 
     policy.identity = ck["identity"]

@@ -71,7 +71,7 @@ struct Loop {
   // controller state (4, m) x2, prep (2, m), torque (m)
   V *c0, *c1, *pr, *tq;
   // scratch
-  V *len, *tan, *rad, *dil, *vdil, *Qt, *stress, *kap, *cpl, *rdv, *drate, *fint, *tint, *fext, *text, *gam, *F;
+  V *len, *tan, *rad, *dil, *icube, *Qt, *stress, *kap, *cpl, *rdv, *drate, *fint, *tint, *fext, *text, *gam, *F;
 
   Loop(const Params& p_, const Buffers& io_) : p(p_), io(io_), N(p_.N), m(p_.m), B(p_.B) {
     const T* r = static_cast<const T*>(p.rod);
@@ -93,7 +93,7 @@ struct Loop {
     mem.resize(total);
     V* q = mem.data();
     V** ptrs[] = {&x0, &v0, &Q0, &w0, &x1, &v1, &Q1, &w1, &c0, &c1, &pr, &tq,
-                  &len, &tan, &rad, &dil, &vdil, &Qt, &stress, &kap, &cpl, &rdv, &drate, &fint, &tint, &fext, &text,
+                  &len, &tan, &rad, &dil, &icube, &Qt, &stress, &kap, &cpl, &rdv, &drate, &fint, &tint, &fext, &text,
                   &gam, &F};
     for (int i = 0; i < int(sizeof(sizes) / sizeof(sizes[0])); ++i) {
       *ptrs[i] = q;
@@ -237,7 +237,11 @@ struct Loop {
       dil[k] = l / V(l0[k]);
     }
     // internal forces (internal_forces_and_torques): shear / stretch
-    for (int64_t k = 0; k + 1 < N; ++k) vdil[k] = halfv * (len[k + 1] + len[k]) / V(rvl[k]);
+    // 1 / (Voronoi dilatation)³, used by both bend/twist terms below
+    for (int64_t k = 0; k + 1 < N; ++k) {
+      V vd = halfv * (len[k + 1] + len[k]) / V(rvl[k]);
+      icube[k] = one / (vd * vd * vd);
+    }
     for (int64_t k = 0; k < N; ++k) {
       V t0 = tan[I3(0, k, N)], t1 = tan[I3(1, k, N)], t2 = tan[I3(2, k, N)];
       for (int i = 0; i < 3; ++i) {
@@ -289,8 +293,7 @@ struct Loop {
     // (bt2d and the quadrature of bt3d are built in F (3, M) scratch rows: a = couple/vd³, b = κ×couple·rvl/vd³)
     V* A = F;  // (3, M) scratch: first couple / vd³, then (κ × couple) rvl / vd³
     for (int64_t k = 0; k < M; ++k) {
-      V vd = vdil[k];
-      V ic = one / (vd * vd * vd);
+      V ic = icube[k];
       for (int i = 0; i < 3; ++i) A[I3(i, k, M)] = cpl[I3(i, k, M)] * ic;
     }
     for (int i = 0; i < 3; ++i) {
@@ -300,8 +303,7 @@ struct Loop {
     }
     // bt3d
     for (int64_t k = 0; k < M; ++k) {
-      V vd = vdil[k];
-      V ic = one / (vd * vd * vd);
+      V ic = icube[k];
       V k0 = kap[I3(0, k, M)], k1 = kap[I3(1, k, M)], k2 = kap[I3(2, k, M)];
       V p0 = cpl[I3(0, k, M)], p1 = cpl[I3(1, k, M)], p2 = cpl[I3(2, k, M)];
       V r = V(rvl[k]);

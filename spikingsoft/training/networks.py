@@ -90,3 +90,14 @@ def make_actor_critic(obs_dim: int, action_dim: int, low: float, high: float, hi
     )
     critic = ValueOperator(critic_net, in_keys=["observation"])
     return actor, critic, norm
+
+
+def trained_actor(task, run_cfg: dict, actor_state: dict):
+    """The actor a run's config describes (hidden sizes, normaliser) for `task`, with its saved weights, in eval
+    mode: what evaluation and the shipped-policy loader play."""
+    lo, hi = task.controller.action_bounds
+    ppo = run_cfg.get("ppo", {})
+    actor, _, _ = make_actor_critic(task.obs_dim, task.action_dim, lo, hi, list(ppo.get("hidden", [64, 64])),
+                                    task.dtype, task.device, obs_norm=ppo.get("obs_norm", "diag"))
+    actor.load_state_dict(actor_state)
+    return actor.eval()
