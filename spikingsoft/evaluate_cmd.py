@@ -16,7 +16,7 @@ from omegaconf import DictConfig
 from .config import build_task, device_of, set_threads, to_dict
 from .errors import ConfigError
 from .settings import whole_number
-from .evaluation import actor_policy, aggregate, evaluation_targets, random_policy, run_episodes, table
+from .evaluation import aggregate, checkpoint_policy, evaluation_targets, random_policy, run_episodes, table
 from .training import checkpoint as ckpt_io
 
 METHOD_NAMES = {"dts": "SpikingSoft controller with PPO", "torque": "Vanilla with PPO",
@@ -76,20 +76,20 @@ def validate(c: dict) -> None:
     whole_number(c.get("record_signals_every", 10), "record_signals_every", 1)
 
 
-def evaluate_one(run_cfg: dict, c: dict, actor_state: dict | None, label: str, out_dir: Path) -> dict:
-    """Evaluate one policy on the shared targets; returns its summary (metrics + identity + files)."""
+def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: Path) -> dict:
+    """Evaluate one policy (a loaded checkpoint, or random actions if None) on the shared targets; returns its
+    summary (metrics + identity + files)."""
     from .recording import Recorder
-    from .training.networks import trained_actor
 
     episodes = c["episodes"]
     env_cfg = {**run_cfg.get("env", {}), "time_limit": c["env"]["time_limit"],
                "compile": c["env"].get("compile", True), "kernel": c["env"].get("kernel", "auto")}
     cfg = {**run_cfg, "env": env_cfg, "device": c.get("device", "cpu")}
     task = build_task(cfg, num_envs=min(c["batch"], episodes), seed=c["eval_seed"])
-    if actor_state is None:
+    if ck is None:
         policy = random_policy(task, c["eval_seed"] + 1)
     else:
-        policy = actor_policy(trained_actor(task, run_cfg, actor_state))
+        policy = checkpoint_policy(task, ck)
     targets = evaluation_targets(episodes, c["eval_seed"], task.cfg.target_center, task.cfg.target_radius)
     recorder = Recorder(out_dir / f"recording_{label}.rrd", label) if c["record"] else None
     from tqdm.auto import tqdm
@@ -152,8 +152,8 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
         label = f"{ident['controller']}_{ident['snake']}_seed{rc.get('seed', 0)}"
         if any(r["label"] == label for r in runs):
             label = f"{label}_{i}"
-        state = None if c["policy"] == "random" else ck["actor"]
-        runs.append(evaluate_one(rc, c, state, label, out_dir) | {"checkpoint": str(p)})
+        runs.append(evaluate_one(rc, c, None if c["policy"] == "random" else ck, label, out_dir)
+                    | {"checkpoint": str(p)})
     # group seeds of one method / snake size
     groups: dict[tuple, list[dict]] = {}
     for r in runs:

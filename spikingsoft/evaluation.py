@@ -159,6 +159,18 @@ def actor_policy(actor) -> Policy:
     return act
 
 
+def checkpoint_policy(task: TargetReaching, ck: dict) -> Policy:
+    """The deterministic policy of a loaded checkpoint for `task`: a train.py actor (its TanhNormal's mode) or an
+    exported Stable-Baselines3 policy (`policy_format` "sb3", see `spikingsoft.sb3_policy`)."""
+    if ck.get("policy_format", "torchrl") == "sb3":
+        from . import sb3_policy
+
+        return sb3_policy.policy(sb3_policy.actor_from_state(task, ck["config"], ck["actor"]))
+    from .training.networks import trained_actor
+
+    return actor_policy(trained_actor(task, ck["config"], ck["actor"]))
+
+
 # --- tables ----------------------------------------------------------------------------------------------------
 def aggregate(runs: list[dict]) -> dict:
     """Mean ± std across runs (seeds) of each metric; runs are `Episodes.metrics()` dicts."""

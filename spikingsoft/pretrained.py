@@ -46,13 +46,12 @@ def resolve(name: str | Path) -> Path:
 def load_policy(name: str | Path, device: str = "cpu") -> Callable:
     """The deterministic policy of a checkpoint as `policy(obs) -> action` (numpy in, numpy out; or torch)."""
     from .config import build_task
-    from .evaluation import actor_policy
-    from .training.networks import trained_actor
+    from .evaluation import checkpoint_policy
 
     ck = ckpt_io.load(resolve(name), map_location=device)
     cfg = ck["config"]
     task = build_task({**cfg, "device": device}, num_envs=1)
-    act = actor_policy(trained_actor(task, cfg, ck["actor"]))
+    act = checkpoint_policy(task, ck)
 
     def policy(obs):
         as_numpy = isinstance(obs, np.ndarray)

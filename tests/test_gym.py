@@ -38,17 +38,94 @@ def test_seed_determinism():
     assert not np.array_equal(oa, oc)  # the seed picks the targets
 
 
-def test_same_step_autoreset_keeps_final_obs():
-    envs = make(controller="torque")
+def straight(obs, spacing=1 / 3):
+    """A fresh snake lies straight along -x: neighbouring nodes L/elements apart (3x3: 1/3 m) in x."""
+    return np.allclose(obs[..., 1] - obs[..., 0], spacing, rtol=1e-5)
+
+
+def test_same_step_autoreset_keeps_final_obs_and_info():
+    envs = make(controller="torque", autoreset_mode="same_step")
+    assert envs.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
     envs.reset(seed=0)
-    act = np.zeros((3, 3), dtype=np.float32)
+    act = np.full((3, 3), 0.1, dtype=np.float32)
     for k in range(3):  # time limit 0.15 s at 20 Hz = 3 steps
         obs, rew, term, trunc, info = envs.step(act)
-    assert trunc.all() and "final_obs" in info and info["_final_obs"].all()
-    assert not np.array_equal(info["final_obs"], obs)  # the returned obs is the fresh episode's
-    # a fresh snake lies straight along -x: neighbouring nodes 1/3 apart
-    np.testing.assert_allclose(obs[:, 1] - obs[:, 0], 1 / 3, rtol=1e-6)
-    assert not np.allclose(info["final_obs"][:, 1] - info["final_obs"][:, 0], 1 / 3, rtol=1e-6)
+        assert trunc.all() == (k == 2) and ("final_obs" in info) == (k == 2)
+    assert info["_final_obs"].all() and info["_final_info"].all()
+    assert straight(obs) and not straight(info["final_obs"])  # the returned obs is the fresh episode's
+    assert (info["final_info"]["head_distance"] != info["head_distance"]).all()
+    # the ended episode's head distance is the one its last observation shows (target - head)
+    np.testing.assert_allclose(info["final_info"]["head_distance"],
+                               np.hypot(info["final_obs"][:, 0], info["final_obs"][:, 10]), rtol=1e-5)
+
+
+def test_next_step_autoreset_is_the_default():
+    envs = make(controller="torque")
+    assert envs.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
+    envs.reset(seed=0)
+    act = np.full((3, 3), 0.1, dtype=np.float32)
+    for k in range(3):
+        obs, rew, term, trunc, info = envs.step(act)
+    assert trunc.all() and "final_obs" not in info and not straight(obs)  # the last observation of the episode
+    ended = obs.copy()
+    np.testing.assert_allclose(info["head_distance"], np.hypot(obs[:, 0], obs[:, 10]), rtol=1e-5)
+    obs, rew, term, trunc, info = envs.step(act)  # restarts: action ignored, reward 0, flags down
+    assert straight(obs) and (rew == 0).all() and not term.any() and not trunc.any()
+    assert not np.allclose(obs, ended) and (info["game_time"] == 0).all()
+    obs, rew, term, trunc, info = envs.step(act)  # the fresh episode's first real step
+    assert not straight(obs) and (rew < 0).all()
+
+
+def test_gymnasium_vector_wrappers_stack():
+    """What a training script stacks: episode statistics, observation and reward normalisation, clipping."""
+    from gymnasium.wrappers import vector as wv
+
+    envs = make(controller="dts")
+    envs = wv.RecordEpisodeStatistics(envs)
+    envs = wv.NormalizeObservation(envs)
+    envs = wv.NormalizeReward(envs)
+    envs = wv.ClipAction(envs)
+    obs, _ = envs.reset(seed=3)
+    lengths = []
+    for k in range(8):  # 3-step episodes: ends at steps 3 and 7 (step 4 is the restart)
+        obs, rew, term, trunc, info = envs.step(envs.action_space.sample() * 2)
+        assert np.isfinite(obs).all() and np.isfinite(rew).all()
+        if "episode" in info:
+            lengths.append((k, info["episode"]["l"].tolist()))
+    assert lengths == [(2, [3, 3, 3]), (6, [3, 3, 3])]
+
+
+def test_single_env_passes_gymnasiums_checker():
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("SpikingSoft/Snake-v0", controller="dts", snake="1x3", env_params={"time_limit": 1.0})
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, info = env.reset(seed=4)
+    assert obs.shape == (9,) and obs.dtype == np.float32 and straight(obs, spacing=1.0)
+    steps, done = 0, False
+    while not done:
+        obs, rew, term, trunc, info = env.step(env.action_space.sample())
+        assert isinstance(rew, float) and isinstance(info["head_distance"], float)
+        steps, done = steps + 1, term or trunc
+    assert steps <= 2 and (term or trunc)  # 1 s at 2 Hz
+
+
+def test_single_env_matches_the_vector_env():
+    """The same seed gives the same target and trajectory in gym.make and gym.make_vec with num_envs=1."""
+    kw = {"env_params": {"control_hz": 20.0, "time_limit": 0.15}}
+    env = gym.make("SpikingSoft/Snake-v0", controller="cpg", **kw)
+    vec = gym.make_vec("SpikingSoft/Snake-v0", num_envs=1, controller="cpg", **kw)
+    o1, _ = env.reset(seed=9)
+    o2, _ = vec.reset(seed=9)
+    np.testing.assert_array_equal(o1, o2[0])
+    a = np.array([0.5, -1.0, 0.3, 0.2, 0.9, -0.4], dtype=np.float32)
+    for _ in range(2):
+        np.testing.assert_array_equal(env.step(a)[0], vec.step(a[None])[0][0])
+
+
+def test_bad_autoreset_mode_is_refused():
+    with pytest.raises(ConfigError, match="autoreset_mode='disabled' is not supported; accepted: next_step, same_step"):
+        make(autoreset_mode="disabled")
 
 
 def test_bad_name_is_refused():

@@ -1,0 +1,94 @@
+"""A Stable-Baselines3 PPO policy exported into a SpikingSoft checkpoint, playable without SB3.
+
+`export_checkpoint(model, vecnormalize, cfg, path)` writes a `checkpoint.pt` that `evaluate.py checkpoint=...`,
+`spikingsoft.pretrained.load_policy` and the recorder accept like a train.py checkpoint; its `policy_format` is
+"sb3" and its `actor` holds the weights of `SB3Actor`: SB3's deterministic action for an `MlpPolicy` with a
+diagonal Gaussian (the mean, clipped to the action box), behind VecNormalize's observation normalisation.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from torch import Tensor, nn
+
+FORMAT = "sb3"
+
+
+class SB3Actor(nn.Module):
+    """obs (B, obs_dim) -> clip((obs - mean) / sqrt(var + eps), ±clip_obs) -> MLP (tanh or relu) -> clamp(lo, hi).
+
+    Shapes follow SB3's MlpPolicy: `hidden` Linear layers (mlp_extractor.policy_net) then the action_net Linear.
+    """
+
+    def __init__(self, obs_dim: int, action_dim: int, hidden: list[int], activation: str = "tanh"):
+        super().__init__()
+        act = {"tanh": nn.Tanh, "relu": nn.ReLU}[activation]
+        layers, d = [], obs_dim
+        for h in hidden:
+            layers += [nn.Linear(d, h), act()]
+            d = h
+        self.body = nn.Sequential(*layers)
+        self.action_net = nn.Linear(d, action_dim)
+        for name, size in (("obs_mean", obs_dim), ("obs_var", obs_dim), ("low", action_dim), ("high", action_dim)):
+            self.register_buffer(name, torch.zeros(size))
+        self.register_buffer("obs_var_eps", torch.tensor(1e-8))
+        self.register_buffer("clip_obs", torch.tensor(float("inf")))
+
+    def forward(self, obs: Tensor) -> Tensor:
+        z = (obs - self.obs_mean) / torch.sqrt(self.obs_var + self.obs_var_eps)
+        z = z.clamp(-self.clip_obs, self.clip_obs)
+        return torch.maximum(torch.minimum(self.action_net(self.body(z)), self.high), self.low)
+
+
+def actor_from_state(task, cfg: dict, state: dict) -> SB3Actor:
+    """The exported actor for `task`, in the task's dtype and device, in eval mode (`cfg["sb3"]`: its layout)."""
+    a = cfg["sb3"]
+    actor = SB3Actor(task.obs_dim, task.action_dim, list(a["hidden"]), a["activation"])
+    actor.load_state_dict(state)
+    return actor.to(dtype=task.dtype, device=task.device).eval()
+
+
+def policy(actor: SB3Actor):
+    """`act(obs) -> action` (torch, no grad) of an exported actor."""
+    def act(obs: Tensor) -> Tensor:
+        with torch.no_grad():
+            return actor(obs)
+
+    return act
+
+
+def export_checkpoint(model, vecnormalize, cfg: dict, path: str | Path, frames: int) -> Path:
+    """Write SB3 `model` (PPO with MlpPolicy) and its VecNormalize (or None) as a SpikingSoft checkpoint.
+
+    cfg: the run's config (controller, snake, env, seed ... as train.py stores it); frames: env steps trained.
+    """
+    from .training import checkpoint as ckpt_io
+
+    pol = model.policy
+    linears = [m for m in pol.mlp_extractor.policy_net if isinstance(m, nn.Linear)]
+    acts = {type(m).__name__ for m in pol.mlp_extractor.policy_net if not isinstance(m, nn.Linear)}
+    activation = {"Tanh": "tanh", "ReLU": "relu"}[acts.pop()] if acts else "tanh"
+    hidden = [m.out_features for m in linears]
+    obs_dim, action_dim = linears[0].in_features, pol.action_net.out_features
+    actor = SB3Actor(obs_dim, action_dim, hidden, activation)
+    with torch.no_grad():
+        for mine, theirs in zip([m for m in actor.body if isinstance(m, nn.Linear)], linears):
+            mine.load_state_dict(theirs.state_dict())
+        actor.action_net.load_state_dict(pol.action_net.state_dict())
+        space = model.action_space
+        actor.low.copy_(torch.as_tensor(space.low))
+        actor.high.copy_(torch.as_tensor(space.high))
+        if vecnormalize is not None and vecnormalize.norm_obs:
+            actor.obs_mean.copy_(torch.as_tensor(vecnormalize.obs_rms.mean))
+            actor.obs_var.copy_(torch.as_tensor(vecnormalize.obs_rms.var))
+            actor.obs_var_eps.fill_(vecnormalize.epsilon)
+            actor.clip_obs.fill_(vecnormalize.clip_obs)
+        else:
+            actor.obs_var.fill_(1.0)
+            actor.obs_var_eps.fill_(0.0)
+    cfg = {**cfg, "sb3": {"hidden": hidden, "activation": activation}}
+    state = {"identity": ckpt_io.identity(cfg), "config": cfg, "actor": actor.state_dict(),
+             "policy_format": FORMAT, "frames": int(frames)}
+    return ckpt_io.save_atomic(state, Path(path))

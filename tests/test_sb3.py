@@ -1,0 +1,107 @@
+"""The Stable-Baselines3 VecEnv over the batched task, and SB3 policies exported to our checkpoint format."""
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("stable_baselines3")
+
+from stable_baselines3 import PPO  # noqa: E402
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize  # noqa: E402
+
+from spikingsoft.config import build_task  # noqa: E402
+from spikingsoft.evaluation import checkpoint_policy, evaluation_targets, run_episodes  # noqa: E402
+from spikingsoft.sb3 import SnakeVecEnv  # noqa: E402
+from spikingsoft.sb3_policy import export_checkpoint  # noqa: E402
+from spikingsoft.training import checkpoint as ckpt_io  # noqa: E402
+
+SHORT = {"control_hz": 20.0, "time_limit": 0.15}  # 3 steps of 50 substeps
+
+
+def straight(obs):
+    """A fresh 3x3 snake lies straight along -x: neighbouring nodes 1/3 m apart."""
+    return np.allclose(obs[..., 1] - obs[..., 0], 1 / 3, rtol=1e-5)
+
+
+def test_step_contract_on_time_limit_and_touch():
+    env = SnakeVecEnv(3, controller="torque", env_params=SHORT)
+    obs = env.reset()
+    assert obs.shape == (3, 20) and obs.dtype == np.float32 and straight(obs)
+    act = np.full((3, 3), 0.1, dtype=np.float32)
+    for k in range(3):
+        obs, rew, dones, infos = env.step(act)
+        assert rew.shape == (3,) and dones.dtype == bool and len(infos) == 3
+        assert dones.all() == (k == 2)
+    for info in infos:
+        assert info["TimeLimit.truncated"] is True and not straight(info["terminal_observation"])
+        assert set(info) >= {"head_distance", "silence", "reached", "destroyed", "game_time"}
+    assert straight(obs)  # already the next episode's
+    # a target under the head is touched within the first step: terminated, not truncated
+    head = torch.tensor([[0.0, 0.0, 0.0], [0.1, 0.1, 0.1]], dtype=env.task.dtype)
+    env.task.reset(targets=head)
+    obs, rew, dones, infos = env.step(act)
+    assert dones.all() and all(i["reached"] and i["TimeLimit.truncated"] is False for i in infos)
+    assert (rew > 0).all()  # r1 = 10 for l < 0.25 beats -l^2
+
+
+def test_seed_picks_the_targets():
+    a, b, c = (SnakeVecEnv(4, controller="cpg", env_params=SHORT) for _ in range(3))
+    a.seed(5), b.seed(5), c.seed(6)
+    oa, ob, oc = a.reset(), b.reset(), c.reset()
+    np.testing.assert_array_equal(oa, ob)
+    assert not np.array_equal(oa, oc)
+
+
+def test_monitor_and_normalize_wrappers():
+    env = VecNormalize(VecMonitor(SnakeVecEnv(4, controller="dts", env_params=SHORT)), gamma=0.99)
+    env.reset()
+    ends = []
+    for k in range(7):
+        obs, rew, dones, infos = env.step(np.stack([env.action_space.sample() for _ in range(4)]))
+        assert np.isfinite(obs).all() and np.isfinite(rew).all() and np.abs(obs).max() <= 10
+        if dones.any():
+            ends.append(k)
+            assert all(i["episode"]["l"] == 3 for i in infos)
+            assert np.abs(infos[0]["terminal_observation"]).max() <= 10  # normalised like obs
+    assert ends == [2, 5]  # same-step autoreset: no restart step between episodes
+
+
+def test_exported_policy_acts_as_sb3_predicts(tmp_path):
+    env = VecNormalize(VecMonitor(SnakeVecEnv(8, controller="dts", env_params=SHORT)))
+    model = PPO("MlpPolicy", env, n_steps=8, batch_size=32, n_epochs=2, seed=0, device="cpu")
+    model.learn(64)
+    cfg = {"controller": {"name": "dts"}, "snake": {"segments": 3, "nodes": 3}, "env": SHORT, "seed": 0}
+    path = export_checkpoint(model, env, cfg, tmp_path / "checkpoint.pt", model.num_timesteps)
+    ck = ckpt_io.load(path)
+    assert ck["policy_format"] == "sb3" and ck["identity"] == {"controller": "dts", "snake": "3x3"}
+    raw = env.venv.reset()
+    env.training = False
+    want, _ = model.predict(env.normalize_obs(raw), deterministic=True)
+    want = np.clip(want, -3.25, 3.25)
+    got = checkpoint_policy(env.venv.unwrapped.task, ck)(torch.as_tensor(raw)).numpy()
+    np.testing.assert_allclose(got, want, atol=1e-5)
+
+
+def test_sb3_ppo_learns_on_the_batched_snake(tmp_path):
+    """SB3's PPO through SnakeVecEnv improves on its untrained policy (the task of test_learning: targets ahead)."""
+    torch.set_num_threads(2)
+    easy = {"target_center": [3.0, 0.0], "target_radius": 2.0, "time_limit": 15.0}
+    env = VecNormalize(VecMonitor(SnakeVecEnv(64, controller="dts", seed=0, env_params=easy)))
+    model = PPO("MlpPolicy", env, n_steps=16, batch_size=256, n_epochs=10, learning_rate=1e-3, seed=0,
+                device="cpu")
+    cfg = {"controller": {"name": "dts"}, "snake": {"segments": 3, "nodes": 3}, "env": easy, "seed": 0}
+    targets = evaluation_targets(64, seed=11, center=(3.0, 0.0), radius=2.0)
+
+    def score(name):  # the exported checkpoint, played by our evaluation on fixed targets
+        ck = ckpt_io.load(export_checkpoint(model, env, cfg, tmp_path / name, model.num_timesteps))
+        task = build_task({**cfg, "env": {**easy, "compile": False}, "num_envs": 64, "dtype": "float32",
+                           "device": "cpu"}, num_envs=64, seed=5)
+        return run_episodes(task, checkpoint_policy(task, ck), targets).metrics()
+
+    before = score("before.pt")
+    model.learn(64 * 16 * 60)
+    after = score("after.pt")
+    print("before", before, "\nafter", after)
+    # measured on 2 busy cores (61k frames, 105 s): success 7.8% -> 32.8%, reward -564 -> -238
+    assert after["success_rate"] >= before["success_rate"] + 0.1, (before, after)
+    assert after["total_reward_mean"] > before["total_reward_mean"] + 0.15 * abs(before["total_reward_mean"])
