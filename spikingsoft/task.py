@@ -6,7 +6,7 @@ environments).
 | action | the controller's (B, action_dim), held for one env step = `substeps` physics substeps (2 Hz: 500) |
 | observation | target − node position for every node in x, then in y (2·(m·n+1) values), then the controller's extra (dts: m membrane potentials; 23 values for dts 3x3) |
 | reward | r1 + r2 + r3 + r4 once per env step from the head distance l at its end: r1 = 10 / 5 / 1 for l < 0.25 / 0.5 / 1; r2 = 250 if l < 0.1; r3 = −l²; r4 = −5000 on destruction |
-| terminated | the head touches the target (l < 0.25, checked every substep) or the snake is destroyed |
+| terminated | the head touches the target (l < 0.25, checked every substep; unless `end_at_touch` is False) or the snake is destroyed |
 | truncated | the time limit (`time_limit` s) is reached |
 | targets | uniform over the disk of radius 8 around (4, 0), drawn from the task's seeded generator |
 
@@ -55,6 +55,10 @@ class TaskConfig:
     goal_distance: float = 0.1
     goal_bonus: float = 250.0
     destruction_penalty: float = -5000.0
+    end_at_touch: bool = True
+    """The touch ends the episode (terminated; the snake freezes at the touch), as in evaluation. False: the
+    episode goes on to the time limit (or a destruction) and rewards keep coming (r2 is earned only this way: the
+    touch at l < 0.25 comes before l < 0.1); `reached` and game_time still record the first touch."""
     compile: bool = True
     """torch.compile the torch inner substep (10-60 s the first time per dtype)."""
     kernel: str = "auto"
@@ -94,9 +98,10 @@ class LoopState(NamedTuple):
 
 
 def control_substep(ls: LoopState, prep: tuple[Tensor, ...], target: Tensor, sim: SimParams, snake: Snake,
-                    controller: Controller, success_radius: float) -> LoopState:
-    """One substep of controller + physics for the batch; frozen snakes (reached or destroyed) stay put."""
-    frozen = ls.destroyed | ls.reached
+                    controller: Controller, success_radius: float, freeze_reached: bool = True) -> LoopState:
+    """One substep of controller + physics for the batch; frozen snakes (destroyed, or reached when
+    `freeze_reached`) stay put. `reached` records the first touch either way."""
+    frozen = ls.destroyed | ls.reached if freeze_reached else ls.destroyed
     d = snake.deformation(ls.rod.x) if controller.needs_deformation else None
     gamma, ctrl = controller.torques(ls.ctrl, prep, d)
     new = substep(ls.rod, sim, gamma)
@@ -116,9 +121,9 @@ def control_substep(ls: LoopState, prep: tuple[Tensor, ...], target: Tensor, sim
 
 
 def _bound_step(inner, sim: SimParams, snake: Snake, controller: Controller, success_radius: float,
-                ls: LoopState, prep: tuple[Tensor, ...], target: Tensor) -> LoopState:
+                freeze_reached: bool, ls: LoopState, prep: tuple[Tensor, ...], target: Tensor) -> LoopState:
     """`inner` (control_substep, compiled or not) with the task's constants bound: (ls, prep, target) -> ls."""
-    return inner(ls, prep, target, sim, snake, controller, success_radius)
+    return inner(ls, prep, target, sim, snake, controller, success_radius, freeze_reached)
 
 
 class StepResult(NamedTuple):
@@ -197,14 +202,14 @@ class TargetReaching:
             from .fused.cuda_graph import GraphedLoop
 
             step = partial(_bound_step, self._inner, self.snake.params, self.snake, self.controller,
-                           self.cfg.success_radius)
+                           self.cfg.success_radius, self.cfg.end_at_touch)
             return "cuda_graph", GraphedLoop(step)
         from .fused import BuildError, FusedLoop, unsupported_reason
 
         reason = unsupported_reason(self.snake, self.controller)
         if reason is None:
             try:
-                return "fused", FusedLoop(self.snake, self.controller, self.cfg.success_radius)
+                return "fused", FusedLoop(self.snake, self.controller, self.cfg.success_radius, self.cfg.end_at_touch)
             except BuildError as e:
                 reason = f"it could not be built here ({e})"
         if not fallback:
@@ -292,7 +297,7 @@ class TargetReaching:
                 if self._fused is not None:
                     ls = self._fused.run(ls, prep, self.target, n)
                 else:
-                    ls = self._inner(ls, prep, self.target, sim, snake, ctrl, r)
+                    ls = self._inner(ls, prep, self.target, sim, snake, ctrl, r, self.cfg.end_at_touch)
                 done += n
                 if tr is not None:
                     self._trace(tr, ls, prep, trace, done, trace_every, signal_every)
@@ -305,7 +310,7 @@ class TargetReaching:
         self.steps = self.steps + 1
         l = self.head_distance()
         reward = self.reward(l, self.destroyed)
-        terminated = self.reached | self.destroyed
+        terminated = (self.reached & self.cfg.end_at_touch) | self.destroyed
         truncated = (self.steps >= self.max_steps) & ~terminated
         info = self.readouts()
         if tr is not None:

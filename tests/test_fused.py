@@ -32,10 +32,10 @@ def make(controller="dts", dtype="float64", B=37, snake=(3, 3), friction=True, s
     return task, prep, target, LoopState(rod, task.ctrl, destroyed, task.reached, z, z.clone(), task.torque)
 
 
-def reference(task, ls, prep, target, k):
+def reference(task, ls, prep, target, k, freeze_reached=True):
     for _ in range(k):
         ls = control_substep(ls, prep, target, task.snake.params, task.snake, task.controller,
-                             task.cfg.success_radius)
+                             task.cfg.success_radius, freeze_reached)
     return ls
 
 
@@ -60,6 +60,20 @@ def test_fused_substeps_equal_torch_substeps_float64(controller, snake):
     assert float(out.active[2]) == 20.0
     # and the inputs were not touched
     assert torch.equal(ls.rod.x, make(controller, snake=snake)[3].rod.x)
+
+
+@pytest.mark.parametrize("controller", ["dts", "torque"])
+def test_fused_without_freezing_at_the_touch_equals_torch(controller):
+    """end_at_touch=False (training episodes that go on after a touch): the touching snake keeps moving."""
+    task, prep, target, ls = make(controller)
+    out = FusedLoop(task.snake, task.controller, task.cfg.success_radius, freeze_reached=False).run(
+        ls, prep, target, 20)
+    ref = reference(task, ls, prep, target, 20, freeze_reached=False)
+    assert_close(ref, out, 1e-12)
+    frozen = reference(task, ls, prep, target, 20)
+    assert bool(out.reached[0]) and float(out.active[0]) == 20.0 and float(frozen.active[0]) == 1.0
+    assert float((out.rod.x[..., 0] - frozen.rod.x[..., 0]).abs().max()) > 1e-6
+    assert torch.equal(out.rod.x[..., 1], ls.rod.x[..., 1])  # the destroyed snake still stays put
 
 
 @pytest.mark.parametrize("controller", ["dts", "cpg"])

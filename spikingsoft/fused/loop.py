@@ -30,7 +30,8 @@ CONTROLLER_KIND = {TorqueController: 0, DTSController: 1, CPGController: 2}
 
 
 class _Params(ctypes.Structure):
-    _fields_ = [(k, ctypes.c_int64) for k in ("N", "m", "n", "B", "substeps", "controller", "has_plane")] + [
+    _fields_ = [(k, ctypes.c_int64) for k in ("N", "m", "n", "B", "substeps", "controller", "has_plane",
+                                                       "freeze_reached")] + [
         (k, ctypes.c_double) for k in ("dt", "damp_v", "plane_k", "plane_nu", "mu_f", "mu_b", "mu_s", "slip_tol",
                                        "surface_tol", "origin_z", "dil_lo", "dil_hi", "success_r2")
     ] + [("c", ctypes.c_double * 8), ("rod", ctypes.c_void_p)]
@@ -77,7 +78,7 @@ def _ptr(t: Tensor) -> int:
 class FusedLoop:
     """Runs `control_substep` k times per call for one snake, controller and success radius."""
 
-    def __init__(self, snake: Snake, controller: Controller, success_radius: float):
+    def __init__(self, snake: Snake, controller: Controller, success_radius: float, freeze_reached: bool = True):
         reason = unsupported_reason(snake, controller)
         if reason:
             raise ValueError(f"the fused loop cannot run this configuration: {reason}")
@@ -93,6 +94,7 @@ class FusedLoop:
         p.dt, p.damp_v = sp.dt, sp.damp_v
         p.dil_lo, p.dil_hi = sp.dilatation_bounds
         p.success_r2 = success_radius**2
+        p.freeze_reached = int(freeze_reached)
         plane = sp.plane
         p.has_plane = plane is not None
         if plane is not None:

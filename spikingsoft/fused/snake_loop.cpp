@@ -31,6 +31,7 @@ struct Params {
   int64_t substeps;    // substeps in this call
   int64_t controller;  // 0 torque (gamma = prep[0]), 1 dts, 2 cpg
   int64_t has_plane;   // 0: no ground
+  int64_t freeze_reached;  // 1: a snake that touched its target stays put (TaskConfig.end_at_touch)
   double dt, damp_v;
   double plane_k, plane_nu, mu_f, mu_b, mu_s, slip_tol, surface_tol, origin_z;
   double dil_lo, dil_hi;
@@ -475,9 +476,10 @@ struct Loop {
     const V pad = V(T(cnt)) <= lane_index();  // lanes beyond the batch: kept frozen
     const V zero(T(0)), one(T(1)), r2(T(p.success_r2));
     const V all = zero == zero;
+    const V hold = p.freeze_reached ? all : zero;  // reached lanes freeze only when the touch ends the episode
     const int64_t nstate = 6 * K + 12 * N;  // x, v, Q, w are contiguous in mem: x0 v0 Q0 w0
     for (int64_t step = 0; step < p.substeps; ++step) {
-      V frozen = destroyed | reached | pad;
+      V frozen = destroyed | (reached & hold) | pad;
       if (frozen.zero_mask() == 0) break;  // every lane frozen (a set mask is NaN, never == 0)
       controller_step();
       substep();

@@ -48,6 +48,8 @@ class PPOConfig:
     total_frames: int = 10_000_000
     steps_per_env: int = 16
     time_limit: float = 25.0
+    end_at_touch: bool = True
+    """Training episodes end at the touch (as evaluation's do); False: they go on to time_limit (TaskConfig)."""
     epochs: int = 10
     minibatch_size: int = 512
     lr: float = 1e-3
@@ -120,7 +122,7 @@ class Trainer:
         seed = whole_number(cfg.get("seed", 0), "seed")
         self._check_memory(cfg)
         torch.manual_seed(seed)
-        self.task = build_task(cfg, time_limit=self.ppo.time_limit)
+        self.task = build_task(cfg, time_limit=self.ppo.time_limit, end_at_touch=self.ppo.end_at_touch)
         self.env = TransformedEnv(SnakeEnv(self.task), RewardSum())
         self.env.set_seed(seed)
         lo, hi = self.task.controller.action_bounds
