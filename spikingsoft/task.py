@@ -58,7 +58,12 @@ class TaskConfig:
     end_at_touch: bool = True
     """The touch ends the episode (terminated; the snake freezes at the touch), as in evaluation. False: the
     episode goes on to the time limit (or a destruction) and rewards keep coming (r2 is earned only this way: the
-    touch at l < 0.25 comes before l < 0.1); `reached` and game_time still record the first touch."""
+    touch at l < 0.25 comes before l < 0.1); `reached` still records the first touch, game_time the end of the env
+    step in which it came (0.5 s resolution instead of a substep's)."""
+    stagger_start: bool = False
+    """After a reset of every snake, each one's first episode starts at a random step of its time budget (uniform
+    over [0, time_limit)), so that time-limit resets do not all come at once (training with end_at_touch=False);
+    later episodes are whole."""
     compile: bool = True
     """torch.compile the torch inner substep (10-60 s the first time per dtype)."""
     kernel: str = "auto"
@@ -264,6 +269,8 @@ class TargetReaching:
             self.destroyed = self.destroyed & ~mask
             self.reached = self.reached & ~mask
             self.torque = torch.where(mask, 0.0, self.torque)
+            if self.cfg.stagger_start and k == B:
+                self.steps = torch.randint(0, self.max_steps, (B,), generator=self.generator, device=self.device)
         return self.observation()
 
     def step(self, action: Tensor, trace: Tensor | None = None, trace_every: int = 10,

@@ -80,6 +80,34 @@ def test_success_is_detected_mid_step():
     assert r.reward.item() == pytest.approx(10 - dist[k_star].item() ** 2)
 
 
+def test_touch_without_ending_the_episode():
+    """end_at_touch=False: the same touch is recorded (reached, game time) but the episode and the snake go on."""
+    task = build_task(cfg("torque", num_envs=1))
+    gamma = torch.tensor([[0.1, -0.1, 0.1]], dtype=torch.float64)
+    target = task.snake.initial_state(1).x[:2, 0] + torch.tensor([[0.2], [0.0]], dtype=torch.float64)
+    ends = {}
+    for end in (True, False):
+        t = build_task(cfg("torque", num_envs=1, end_at_touch=end))
+        t.reset(targets=target)
+        r = t.step(gamma)
+        ends[end] = (r, t.rod.x.clone(), float(r.info["active_substeps"]))
+    (r1, x1, act1), (r2, x2, act2) = ends[True], ends[False]
+    assert r1.terminated.item() and not r2.terminated.item() and r2.info["reached"].item()
+    assert 0 < r1.info["game_time"].item() < 0.5 and r2.info["game_time"].item() == 0.5  # touch; its step's end
+    assert act1 < task.substeps == act2 and float((x1 - x2).abs().max()) > 1e-4  # frozen vs moving on
+    assert r2.reward.item() == pytest.approx(task.reward(r2.info["head_distance"], r2.info["destroyed"]).item())
+
+
+def test_staggered_start_spreads_time_limit_resets():
+    task = build_task(cfg("torque", num_envs=64, time_limit=2.0, stagger_start=True))
+    first = task.steps.clone()
+    assert 0 <= int(first.min()) and int(first.max()) < task.max_steps == 4 and len(set(first.tolist())) == 4
+    r = task.step(torch.zeros(64, 3, dtype=torch.float64))
+    assert torch.equal(r.truncated, first + 1 >= 4)  # those drawn at the last step end now, the others later
+    task.reset(r.truncated)
+    assert (task.steps[r.truncated] == 0).all()  # a partial reset starts a whole episode
+
+
 def test_destruction_of_one_env_leaves_the_others_unchanged():
     def run(middle):
         task = build_task(cfg("torque", num_envs=3, torque_limit=50.0))

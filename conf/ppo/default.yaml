@@ -3,6 +3,7 @@ total_frames: 10000000   # env steps over all snakes
 steps_per_env: 16        # rollout length per iteration: frames_per_batch = num_envs * steps_per_env
 time_limit: 25.0         # training episode length, s (evaluation uses env.time_limit = 50 s)
 end_at_touch: true       # training episodes end at the touch; false: they go on (and earn r2) to time_limit
+stagger_start: false     # first episodes start at a random step of the time budget (time-limit resets spread out)
 epochs: 10
 minibatch_size: 512      # at num_envs=256: 8 minibatches x 10 epochs = 80 gradient steps per iteration
 lr: 1.0e-3

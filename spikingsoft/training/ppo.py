@@ -50,6 +50,8 @@ class PPOConfig:
     time_limit: float = 25.0
     end_at_touch: bool = True
     """Training episodes end at the touch (as evaluation's do); False: they go on to time_limit (TaskConfig)."""
+    stagger_start: bool = False
+    """The first training episode of each snake starts at a random step of its time budget (TaskConfig)."""
     epochs: int = 10
     minibatch_size: int = 512
     lr: float = 1e-3
@@ -122,7 +124,8 @@ class Trainer:
         seed = whole_number(cfg.get("seed", 0), "seed")
         self._check_memory(cfg)
         torch.manual_seed(seed)
-        self.task = build_task(cfg, time_limit=self.ppo.time_limit, end_at_touch=self.ppo.end_at_touch)
+        self.task = build_task(cfg, time_limit=self.ppo.time_limit, end_at_touch=self.ppo.end_at_touch,
+                               stagger_start=self.ppo.stagger_start)
         self.env = TransformedEnv(SnakeEnv(self.task), RewardSum())
         self.env.set_seed(seed)
         lo, hi = self.task.controller.action_bounds
