@@ -157,7 +157,7 @@ class SnakeVectorEnv(VectorEnv):
         return obs, rew, term, trunc, infos
 
 
-class SnakeEnv(gym.Env):
+class SingleSnakeEnv(gym.Env):
     """One snake as a gymnasium.Env (`gym.make("SpikingSoft/Snake-v0", ...)`); the same task with num_envs = 1.
 
     `info` holds the INFO_KEYS readouts as Python scalars. Episodes end with terminated (touched or destroyed) or
@@ -191,7 +191,7 @@ class SnakeEnv(gym.Env):
 
 def register() -> None:
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="spikingsoft.gym_env:SnakeEnv",
+        gym.register(id=ENV_ID, entry_point="spikingsoft.gym_env:SingleSnakeEnv",
                      vector_entry_point="spikingsoft.gym_env:SnakeVectorEnv")
 
 
