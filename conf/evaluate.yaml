@@ -4,7 +4,7 @@ defaults:
   - _self_
 
 checkpoint: null     # a run folder, a checkpoint.pt, a multirun folder (every run in it), or a list [a, b]
-policy: trained      # trained: each checkpoint's deterministic policy; random: uniform random actions
+policy: trained      # trained: each checkpoint's deterministic policy; sampled: its stochastic policy; random: uniform random actions
 episodes: 1000
 batch: 250           # episodes simulated together
 eval_seed: 2024      # the evaluation targets: the same for every method

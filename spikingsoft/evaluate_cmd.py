@@ -70,8 +70,8 @@ def validate(c: dict) -> None:
         raise ConfigError(f"record={record!r} is not valid: it must lie between 0 and episodes={episodes}.")
     whole_number(batch, "batch", 1)
     whole_number(c.get("eval_seed", 0), "eval_seed")
-    if c.get("policy") not in ("trained", "random"):
-        raise ConfigError(f"policy={c.get('policy')!r} is not valid; accepted: trained, random.")
+    if c.get("policy") not in ("trained", "sampled", "random"):
+        raise ConfigError(f"policy={c.get('policy')!r} is not valid; accepted: trained, sampled, random.")
     whole_number(c.get("record_every", 10), "record_every", 1)
     whole_number(c.get("record_signals_every", 10), "record_signals_every", 1)
 
@@ -89,7 +89,10 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
     if ck is None:
         policy = random_policy(task, c["eval_seed"] + 1)
     else:
-        policy = checkpoint_policy(task, ck)
+        sample = c["policy"] == "sampled"
+        if sample:
+            torch.manual_seed(c["eval_seed"] + 1)  # the draws, reproducible
+        policy = checkpoint_policy(task, ck, sample)
     targets = evaluation_targets(episodes, c["eval_seed"], task.cfg.target_center, task.cfg.target_radius)
     recorder = Recorder(out_dir / f"recording_{label}.rrd", label) if c["record"] else None
     from tqdm.auto import tqdm
@@ -128,6 +131,8 @@ def row_label(r: dict, by: str) -> str:
     if by == "Snake Size":
         return f"{n} node {m} segment"
     name = METHOD_NAMES.get(r["controller"], r["controller"])
+    if r["policy"] == "sampled":
+        name += " (sampled actions)"
     return name if by == "Algorithm" else f"{name}, {n} node {m} segment"
 
 
@@ -138,7 +143,7 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
     set_threads(c)
     check_writable(out_dir)
     paths = find_checkpoints(c.get("checkpoint"))
-    if not paths and c["policy"] == "trained":
+    if not paths and c["policy"] != "random":
         raise ConfigError("checkpoint is missing: give checkpoint=<run folder or checkpoint.pt>, or evaluate random "
                           "actions with policy=random.")
     runs = []
@@ -150,6 +155,8 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
         rc = ck["config"]
         ident = ck["identity"]
         label = f"{ident['controller']}_{ident['snake']}_seed{rc.get('seed', 0)}"
+        if c["policy"] == "sampled":
+            label += "_sampled"
         if any(r["label"] == label for r in runs):
             label = f"{label}_{i}"
         runs.append(evaluate_one(rc, c, None if c["policy"] == "random" else ck, label, out_dir)

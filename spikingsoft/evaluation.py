@@ -147,28 +147,31 @@ def random_policy(task: TargetReaching, seed: int) -> Policy:
     return act
 
 
-def actor_policy(actor) -> Policy:
-    """The trained actor's deterministic action (the TanhNormal's mode)."""
+def actor_policy(actor, sample: bool = False) -> Policy:
+    """The trained actor's deterministic action (the TanhNormal's mode), or a sample of its TanhNormal."""
     from tensordict import TensorDict
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+    mode = ExplorationType.RANDOM if sample else ExplorationType.DETERMINISTIC
+
     def act(obs: Tensor) -> Tensor:
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        with torch.no_grad(), set_exploration_type(mode):
             return actor(TensorDict({"observation": obs}, batch_size=obs.shape[:1]))["action"]
 
     return act
 
 
-def checkpoint_policy(task: TargetReaching, ck: dict) -> Policy:
-    """The deterministic policy of a loaded checkpoint for `task`: a train.py actor (its TanhNormal's mode) or an
-    exported Stable-Baselines3 policy (`policy_format` "sb3", see `spikingsoft.sb3_policy`)."""
+def checkpoint_policy(task: TargetReaching, ck: dict, sample: bool = False) -> Policy:
+    """The policy of a loaded checkpoint for `task`: a train.py actor or an exported Stable-Baselines3 policy
+    (`policy_format` "sb3", see `spikingsoft.sb3_policy`); its deterministic action (the TanhNormal's mode, SB3's
+    clipped mean), or with `sample` draws from its action distribution (torch's global generator)."""
     if ck.get("policy_format", "torchrl") == "sb3":
         from . import sb3_policy
 
-        return sb3_policy.policy(sb3_policy.actor_from_state(task, ck["config"], ck["actor"]))
+        return sb3_policy.policy(sb3_policy.actor_from_state(task, ck["config"], ck["actor"]), sample)
     from .training.networks import trained_actor
 
-    return actor_policy(trained_actor(task, ck["config"], ck["actor"]))
+    return actor_policy(trained_actor(task, ck["config"], ck["actor"]), sample)
 
 
 # --- tables ----------------------------------------------------------------------------------------------------

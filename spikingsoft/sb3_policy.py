@@ -33,13 +33,17 @@ class SB3Actor(nn.Module):
         self.action_net = nn.Linear(d, action_dim)
         for name, size in (("obs_mean", obs_dim), ("obs_var", obs_dim), ("low", action_dim), ("high", action_dim)):
             self.register_buffer(name, torch.zeros(size))
+        self.register_buffer("log_std", torch.zeros(action_dim))  # the Gaussian's state-independent log std
         self.register_buffer("obs_var_eps", torch.tensor(1e-8))
         self.register_buffer("clip_obs", torch.tensor(float("inf")))
 
-    def forward(self, obs: Tensor) -> Tensor:
+    def forward(self, obs: Tensor, sample: bool = False) -> Tensor:
         z = (obs - self.obs_mean) / torch.sqrt(self.obs_var + self.obs_var_eps)
         z = z.clamp(-self.clip_obs, self.clip_obs)
-        return torch.maximum(torch.minimum(self.action_net(self.body(z)), self.high), self.low)
+        a = self.action_net(self.body(z))
+        if sample:  # SB3's DiagGaussianDistribution, then the clip to the box its collection applies
+            a = a + self.log_std.exp() * torch.randn_like(a)
+        return torch.maximum(torch.minimum(a, self.high), self.low)
 
 
 def actor_from_state(task, cfg: dict, state: dict) -> SB3Actor:
@@ -50,11 +54,11 @@ def actor_from_state(task, cfg: dict, state: dict) -> SB3Actor:
     return actor.to(dtype=task.dtype, device=task.device).eval()
 
 
-def policy(actor: SB3Actor):
-    """`act(obs) -> action` (torch, no grad) of an exported actor."""
+def policy(actor: SB3Actor, sample: bool = False):
+    """`act(obs) -> action` (torch, no grad) of an exported actor: its clipped mean, or a clipped sample."""
     def act(obs: Tensor) -> Tensor:
         with torch.no_grad():
-            return actor(obs)
+            return actor(obs, sample)
 
     return act
 
@@ -77,6 +81,7 @@ def export_checkpoint(model, vecnormalize, cfg: dict, path: str | Path, frames: 
         for mine, theirs in zip([m for m in actor.body if isinstance(m, nn.Linear)], linears):
             mine.load_state_dict(theirs.state_dict())
         actor.action_net.load_state_dict(pol.action_net.state_dict())
+        actor.log_std.copy_(pol.log_std.detach())
         space = model.action_space
         actor.low.copy_(torch.as_tensor(space.low))
         actor.high.copy_(torch.as_tensor(space.high))

@@ -133,6 +133,29 @@ def test_evaluate_checkpoint_writes_table_metrics_and_recording(trained_run, tmp
     assert counts["/world/snake/body"] == steps * 5  # record_every = 10 substeps
 
 
+def test_sampled_policy_is_reproducible_and_differs_from_the_deterministic_one(trained_run):
+    from spikingsoft.evaluation import checkpoint_policy
+    from spikingsoft.training import checkpoint as ckpt_io
+
+    ck = ckpt_io.load(trained_run)
+    task = build_task(ck["config"], num_envs=64)
+    obs = task.observation()
+    det = checkpoint_policy(task, ck)(obs)
+    torch.manual_seed(3)
+    a = checkpoint_policy(task, ck, sample=True)(obs)
+    torch.manual_seed(3)
+    b = checkpoint_policy(task, ck, sample=True)(obs)
+    assert torch.equal(a, b) and torch.equal(det, checkpoint_policy(task, ck)(obs))
+    assert float((a - det).abs().mean()) > 0.1 and float(a.abs().max()) <= 3.25  # draws, within the bounds
+
+
+def test_sampled_evaluation_is_labelled(trained_run, tmp_path):
+    r = evaluate([f"checkpoint={trained_run}", "policy=sampled", "episodes=2", *FAST, f"hydra.run.dir={tmp_path}"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "| SpikingSoft controller with PPO (sampled actions) |" in r.stdout
+    assert (tmp_path / "episodes_dts_3x3_seed0_sampled.csv").is_file()
+
+
 def test_random_policy_without_checkpoint(tmp_path):
     r = evaluate(["policy=random", "controller=cpg", "episodes=2", *FAST, f"hydra.run.dir={tmp_path}"])
     assert r.returncode == 0, r.stderr[-3000:]
@@ -148,7 +171,7 @@ def test_random_policy_without_checkpoint(tmp_path):
      (["policy=random", "episodes=2", "record=3"], "record=3 is not valid: it must lie between 0 and episodes=2"),
      (["policy=random", "hydra.run.dir=/proc/spikingsoft_eval"], "cannot be written"),
      ([], "checkpoint is missing"),
-     (["policy=best"], "policy='best' is not valid; accepted: trained, random.")],
+     (["policy=best"], "policy='best' is not valid; accepted: trained, sampled, random.")],
 )
 def test_evaluate_errors_are_one_sentence(args, needle):
     r = evaluate(args)

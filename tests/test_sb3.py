@@ -80,6 +80,14 @@ def test_exported_policy_acts_as_sb3_predicts(tmp_path):
     want = np.clip(want, -3.25, 3.25)
     got = checkpoint_policy(env.venv.unwrapped.task, ck)(torch.as_tensor(raw)).numpy()
     np.testing.assert_allclose(got, want, atol=1e-5)
+    # sampled: SB3's Gaussian around the same mean (log std exported), clipped to the box
+    big = torch.as_tensor(np.repeat(raw[:1], 4000, axis=0))
+    torch.manual_seed(0)
+    draws = checkpoint_policy(env.venv.unwrapped.task, ck, sample=True)(big).numpy()
+    std = model.policy.log_std.detach().exp().numpy()
+    inner = np.abs(want[0]) < 3.25 - 3 * std
+    np.testing.assert_allclose(draws.mean(0)[inner], want[0][inner], atol=0.1)
+    np.testing.assert_allclose(draws.std(0)[inner], std[inner], rtol=0.1)
 
 
 def test_sb3_ppo_learns_on_the_batched_snake(tmp_path):
