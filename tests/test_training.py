@@ -57,6 +57,14 @@ def test_snapshots_are_kept_at_their_frame_marks_and_whitening_trains(tmp_path):
     assert "kl_approx" in s and "lr" in s
 
 
+def test_linear_lr_schedule_anneals_with_frames(tmp_path):
+    cfg = tiny_cfg(total=48)
+    cfg["ppo"].update(lr_schedule="linear", lr=3e-3)
+    Trainer(cfg, tmp_path).train(progress=False)
+    lrs = [v for _, v in read_scalars(tmp_path)["lr"]]
+    assert lrs == pytest.approx([3e-3, 3e-3 * 32 / 48, 3e-3 * 16 / 48])  # 16 frames per iteration, before each
+
+
 def test_resume_continues_and_same_seed_reproduces(tmp_path):
     a = Trainer(tiny_cfg(total=32), tmp_path / "a")
     a.train(progress=False)

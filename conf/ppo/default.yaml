@@ -19,7 +19,7 @@ reward_scale: 0.01       # rewards seen by PPO are scaled by this; logs show the
 hidden: [64, 64]
 checkpoint_every: 10     # iterations
 snapshots: [1000000, 3000000]   # frames at which a copy is kept in snapshots/ (for success-against-frames curves)
-lr_schedule: fixed       # fixed, or kl: adapt lr to keep the approximate KL near desired_kl (rsl_rl's rule)
+lr_schedule: fixed       # fixed; kl: adapt lr to keep the approximate KL near desired_kl (rsl_rl's rule); linear: anneal to 0
 desired_kl: 0.01
 lr_min: 1.0e-5
 lr_max: 1.0e-2

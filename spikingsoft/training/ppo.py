@@ -39,7 +39,7 @@ LOSS_KEYS = ("observation", "action", "action_log_prob", "advantage", "value_tar
 CRITIC_LOSSES = ("l1", "l2", "smooth_l1")
 """ClipPPOLoss's loss_critic_type values."""
 
-LR_SCHEDULES = ("fixed", "kl")
+LR_SCHEDULES = ("fixed", "kl", "linear")
 """PPOConfig.lr_schedule values."""
 
 
@@ -58,7 +58,8 @@ class PPOConfig:
     lr_schedule: str = "fixed"
     """`fixed`, or `kl`: after every minibatch step the learning rate is divided by 1.5 when the policy's
     approximate KL from the behaviour policy exceeds 2·desired_kl and multiplied by 1.5 below desired_kl/2, within
-    [lr_min, lr_max] (rsl_rl's adaptive schedule)."""
+    [lr_min, lr_max] (rsl_rl's adaptive schedule); `linear`: lr · (1 − frames / total_frames) at each
+    iteration, not below lr_min (CleanRL's annealing)."""
     desired_kl: float = 0.01
     lr_min: float = 1e-5
     lr_max: float = 1e-2
@@ -255,6 +256,10 @@ class Trainer:
         buffer.extend(train.select(*LOSS_KEYS).reshape(-1))  # only what the loss reads: sampling stays cheap
         sums: dict[str, float] = {}
         n = 0
+        if self.ppo.lr_schedule == "linear":
+            lr = max(self.ppo.lr_min, self.ppo.lr * (1.0 - self.frames / self.ppo.total_frames))
+            for group in self.optim.param_groups:
+                group["lr"] = lr
         for _ in range(self.ppo.epochs):
             for _ in range(max(1, len(buffer) // buffer._batch_size)):
                 mb = buffer.sample()
