@@ -124,22 +124,23 @@ def ours_fps(run: Path) -> float:
 
 
 def evaluate(args) -> None:
+    """Both checkpoints on the same targets, deterministic (the paper's protocol) and sampled actions."""
     runs = {"ours": Path(args.ours), "sb3": Path(args.out)}
     res = {}
     for name, run in runs.items():
-        d = Path(args.out) / f"eval_{name}"
-        subprocess.run([sys.executable, str(ROOT / "evaluate.py"), f"checkpoint={run}", f"episodes={args.episodes}",
-                        f"eval_seed={args.eval_seed}", f"threads={args.threads}", f"hydra.run.dir={d}"], check=True,
-                       cwd=ROOT, stdout=subprocess.DEVNULL)
-        m = json.loads((d / "metrics.json").read_text())["runs"][0]["metrics"]
-        res[name] = m
+        for policy in ("trained", "sampled"):
+            d = Path(args.out) / f"eval_{name}_{policy}"
+            subprocess.run([sys.executable, str(ROOT / "evaluate.py"), f"checkpoint={run}", f"policy={policy}",
+                            f"episodes={args.episodes}", f"eval_seed={args.eval_seed}", f"threads={args.threads}",
+                            f"hydra.run.dir={d}"], check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+            res[name, policy] = json.loads((d / "metrics.json").read_text())["runs"][0]["metrics"]
     sb3_rows = list(csv.DictReader((Path(args.out) / "progress.csv").open()))
-    sb3_fps = float(np.median([float(r["fps"]) for r in sb3_rows]))
-    print(f"\n{args.episodes} targets (eval_seed {args.eval_seed}), deterministic policies:")
-    print(f"  ours (train.py): success {res['ours']['success_rate']:.1%}, game time {res['ours']['game_time_mean']:.1f} s,"
-          f" training {ours_fps(runs['ours']):.0f} frames/s (median)")
-    print(f"  SB3 PPO:         success {res['sb3']['success_rate']:.1%}, game time {res['sb3']['game_time_mean']:.1f} s,"
-          f" training {sb3_fps:.0f} frames/s (median)")
+    fps = {"ours": ours_fps(runs["ours"]), "sb3": float(np.median([float(r["fps"]) for r in sb3_rows]))}
+    print(f"\n{args.episodes} targets (eval_seed {args.eval_seed}), 50 s; success (game time) deterministic | sampled:")
+    for name, title in (("ours", "ours (train.py)"), ("sb3", "SB3 PPO")):
+        d, s = res[name, "trained"], res[name, "sampled"]
+        print(f"  {title:16s} {d['success_rate']:.1%} ({d['game_time_mean']:.1f} s) | {s['success_rate']:.1%} "
+              f"({s['game_time_mean']:.1f} s); training {fps[name]:.0f} frames/s (median)")
 
 
 def main() -> None:
