@@ -50,12 +50,21 @@ def actor_from_state(task, cfg: dict, state: dict) -> SB3Actor:
     """The exported actor for `task`, in the task's dtype and device, in eval mode (`cfg["sb3"]`: its layout)."""
     a = cfg["sb3"]
     actor = SB3Actor(task.obs_dim, task.action_dim, list(a["hidden"]), a["activation"])
+    state = dict(state)
+    if "log_std" not in state:  # exported before the log std was kept: deterministic play only
+        state["log_std"] = torch.full((task.action_dim,), float("nan"))
     actor.load_state_dict(state)
     return actor.to(dtype=task.dtype, device=task.device).eval()
 
 
 def policy(actor: SB3Actor, sample: bool = False):
     """`act(obs) -> action` (torch, no grad) of an exported actor: its clipped mean, or a clipped sample."""
+    if sample and not bool(torch.isfinite(actor.log_std).all()):
+        from .errors import ConfigError
+
+        raise ConfigError("this exported SB3 checkpoint has no log std (exported by an older version), so it cannot "
+                          "be sampled; re-export it with spikingsoft.sb3_policy.export_checkpoint or use "
+                          "policy=trained.")
     def act(obs: Tensor) -> Tensor:
         with torch.no_grad():
             return actor(obs, sample)

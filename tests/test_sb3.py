@@ -88,6 +88,13 @@ def test_exported_policy_acts_as_sb3_predicts(tmp_path):
     inner = np.abs(want[0]) < 3.25 - 3 * std
     np.testing.assert_allclose(draws.mean(0)[inner], want[0][inner], atol=0.1)
     np.testing.assert_allclose(draws.std(0)[inner], std[inner], rtol=0.1)
+    # a checkpoint exported without the log std still plays deterministically; sampling it is refused
+    old = {**ck, "actor": {k: v for k, v in ck["actor"].items() if k != "log_std"}}
+    np.testing.assert_allclose(checkpoint_policy(env.venv.unwrapped.task, old)(torch.as_tensor(raw)).numpy(), got)
+    from spikingsoft.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="has no log std"):
+        checkpoint_policy(env.venv.unwrapped.task, old, sample=True)
 
 
 def test_sb3_ppo_learns_on_the_batched_snake(tmp_path):
