@@ -109,10 +109,11 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
     metrics = eps.metrics()
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["episode", "target_x", "target_y", "success", "game_time", "total_reward", "silence", "destroyed"])
+    w.writerow(["episode", "target_x", "target_y", "success", "game_time", "total_reward", "silence", "destroyed",
+                "closest"])
     for i in range(len(eps.success)):
         w.writerow([i, *eps.target[i], int(eps.success[i]), eps.game_time[i], eps.total_reward[i], eps.silence[i],
-                    int(eps.destroyed[i])])
+                    int(eps.destroyed[i]), eps.closest[i]])
     episodes_csv = out_dir / f"episodes_{label}.csv"
     write_atomic(episodes_csv, buf.getvalue())
     snake = run_cfg["snake"]

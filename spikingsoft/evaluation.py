@@ -37,6 +37,9 @@ class Episodes:
     destroyed: np.ndarray
     target: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     """(E, 2)."""
+    closest: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """(E,) the head's closest approach to the target, m, sampled at env-step ends (the touch itself for a
+    success): a failure with a small one is a near miss."""
 
     def metrics(self) -> dict:
         return episode_metrics(self.success, self.game_time, self.total_reward, self.silence, self.destroyed)
@@ -71,7 +74,7 @@ def run_episodes(task: TargetReaching, policy: Policy, targets: Tensor, record: 
     """Play one episode per target (2, E), `task.num_envs` at a time; the first `record` episodes are traced and
     handed to on_record(episode_index, episode_trace) as numpy arrays."""
     E, B = targets.shape[1], task.num_envs
-    out = {k: [] for k in ("success", "game_time", "total_reward", "silence", "destroyed")}
+    out = {k: [] for k in ("success", "game_time", "total_reward", "silence", "destroyed", "closest")}
     limit = task.max_steps * task.step_seconds
     for start in range(0, E, B):
         k = min(B, E - start)
@@ -86,7 +89,7 @@ def run_episodes(task: TargetReaching, policy: Policy, targets: Tensor, record: 
         silent = torch.zeros(B, dtype=torch.float64, device=task.device)
         played_total = torch.zeros(B, dtype=torch.float64, device=task.device)
         done = torch.zeros(B, dtype=torch.bool, device=task.device)
-        rewards_per_step, head_per_step = [], []
+        closest = task.head_distance().double()
         while not bool(done[:k].all()):
             r = task.step(policy(obs), trace=trace_idx, trace_every=trace_every, signal_every=signal_every)
             live = ~done
@@ -97,6 +100,7 @@ def run_episodes(task: TargetReaching, policy: Policy, targets: Tensor, record: 
             if trace_idx is not None:
                 traces.append({**r.info["trace"], "reward": r.reward[trace_idx], "live": live[trace_idx],
                                "head_distance": r.info["head_distance"][trace_idx]})
+            closest = torch.where(live, torch.minimum(closest, r.info["head_distance"].double()), closest)
             done |= r.terminated | r.truncated
             obs = r.obs
         success = task.reached[:k].cpu().numpy()
@@ -106,6 +110,7 @@ def run_episodes(task: TargetReaching, policy: Policy, targets: Tensor, record: 
         out["total_reward"].append(ret[:k].cpu().numpy())
         out["silence"].append((silent / played_total.clamp(min=1))[:k].cpu().numpy())
         out["destroyed"].append(task.destroyed[:k].cpu().numpy())
+        out["closest"].append(closest[:k].cpu().numpy())
         if on_record is not None and traces:
             for j, env_i in enumerate(rec_idx):
                 on_record(start + env_i, _episode_trace(traces, j, task, batch_targets[:, env_i], success[env_i]))

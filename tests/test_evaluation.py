@@ -72,6 +72,10 @@ def test_episode_metrics_on_scripted_episodes():
     assert eps.total_reward[1] < -5000
     # the idle snake lies still: two steps of -l² with l = 9
     assert eps.total_reward[2] == pytest.approx(-2 * 81.0, rel=1e-6)
+    # closest approach: the touch for the success, the still snake's constant 9 m
+    assert eps.closest[0] == pytest.approx((heads[k_star] - touch_target).norm().item(), abs=1e-12)
+    assert eps.closest[0] < 0.25
+    assert eps.closest[2] == pytest.approx(9.0, rel=1e-9)
 
 
 def test_evaluation_targets_are_fixed_and_fill_the_disk():
@@ -109,7 +113,7 @@ def test_evaluate_checkpoint_writes_table_metrics_and_recording(trained_run, tmp
     assert m["runs"][0]["metrics"]["episodes"] == 3 and m["runs"][0]["controller"] == "dts"
     assert (out / "table.md").read_text().startswith("| Algorithm |")
     rows = (out / "episodes_dts_3x3_seed0.csv").read_text().splitlines()
-    assert len(rows) == 4
+    assert len(rows) == 4 and rows[0].endswith(",destroyed,closest")
     # the recording: one recording per episode, whole episodes in columns
     from rerun.chunk import RrdReader
 
