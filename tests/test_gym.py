@@ -101,7 +101,7 @@ def test_single_env_passes_gymnasiums_checker():
     env = gym.make("SpikingSoft/Snake-v0", controller="dts", snake="1x3", env_params={"time_limit": 1.0})
     check_env(env.unwrapped, skip_render_check=True)
     obs, info = env.reset(seed=4)
-    assert obs.shape == (9,) and obs.dtype == np.float32 and straight(obs, spacing=1.0)
+    assert obs.shape == (9,) and obs.dtype == np.float32 and straight(obs)  # 1x3: elements of 1/3 m too (L = 1)
     steps, done = 0, False
     while not done:
         obs, rew, term, trunc, info = env.step(env.action_space.sample())

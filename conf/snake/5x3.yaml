@@ -4,3 +4,4 @@ defaults:
   - _self_
 segments: 5
 nodes: 3
+length: 5.0             # m: elements of 1/3 m as in 3x3 (L = 3); see README "Snake sizes"
