@@ -110,6 +110,7 @@ def add(name: str, run: str | Path, evaluation: str | Path, command: str) -> dic
         "frames": int(ck["frames"]), "episodes": int(m["episodes"]), "eval_seed": 2024,
         "success": m["success_rate"], "game_time": m["game_time_mean"], "total_reward": m["total_reward_mean"],
         "silence": m["silence_rate"], "command": command, "label": check["label"],
+        "trainer": "Stable-Baselines3 PPO" if ck.get("policy_format") == "sb3" else "train.py",
         "first_episodes": [int(r.split(",")[3]) for r in rows],
     }
     INDEX_JSON.write_text(json.dumps(index, indent=1, sort_keys=True) + "\n")
@@ -119,7 +120,8 @@ def add(name: str, run: str | Path, evaluation: str | Path, command: str) -> dic
              "`spikingsoft.pretrained.load_policy(\"NAME\")`.", "",
              "| name | what | frames | success | game time (s) | total reward | command |", "|---|---|---|---|---|---|---|"]
     for k, e in sorted(index.items()):
-        lines.append(f"| `{k}` | {e['controller']} {e['snake']}, seed {e['seed']} | {e['frames']:.2e} | "
+        by = f", {e['trainer']}" if e.get("trainer", "train.py") != "train.py" else ""
+        lines.append(f"| `{k}` | {e['controller']} {e['snake']}, seed {e['seed']}{by} | {e['frames']:.2e} | "
                      f"{e['success']:.1%} | {e['game_time']:.1f} | {e['total_reward']:.0f} | `{e['command']}` |")
     INDEX_MD.write_text("\n".join(lines) + "\n")
     return index[name]
