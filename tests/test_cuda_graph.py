@@ -33,7 +33,7 @@ def _setup(B=5, device="cpu"):
     z = torch.zeros(B, dtype=torch.float64, device=device)
     ls = LoopState(task.rod, task.ctrl, task.destroyed, task.reached, z, z.clone(), task.torque)
     step = lambda ls, prep, target: _bound_step(control_substep, task.snake.params, task.snake, task.controller,
-                                                0.25, ls, prep, target)
+                                                0.25, True, ls, prep, target)
     return task, task.controller.prepare(a), ls, step
 
 
