@@ -29,31 +29,22 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def run_config(controller: str, snake: str, seed: int, num_envs: int, time_limit: float | None) -> dict:
-    from spikingsoft.gym_env import compose_config
-
-    cfg = compose_config(controller, snake)
-    if time_limit is not None:
-        cfg["env"]["time_limit"] = time_limit
-    cfg.update(seed=seed, num_envs=num_envs, dtype="float32", device="cpu")
-    return cfg
-
-
 def train(args) -> dict:
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+    from spikingsoft.gym_env import task_config
     from spikingsoft.sb3 import SnakeVecEnv
     from spikingsoft.sb3_policy import export_checkpoint
 
     torch.set_num_threads(args.threads)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    cfg = run_config(args.controller, args.snake, args.seed, args.num_envs, args.time_limit)
-    env = VecMonitor(SnakeVecEnv(args.num_envs, args.controller, args.snake, seed=args.seed,
-                                 env_params={"time_limit": cfg["env"]["time_limit"]}))
+    env_params = {} if args.time_limit is None else {"time_limit": args.time_limit}
+    cfg = task_config(args.num_envs, args.controller, args.snake, args.seed, env_params=env_params)
+    env = VecMonitor(SnakeVecEnv(args.num_envs, args.controller, args.snake, seed=args.seed, env_params=env_params))
     model_zip, norm_pkl, progress = out / "sb3_model.zip", out / "vecnormalize.pkl", out / "progress.csv"
     if model_zip.exists() and norm_pkl.exists():
         env = VecNormalize.load(str(norm_pkl), env)

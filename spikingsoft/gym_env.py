@@ -62,19 +62,24 @@ def compose_config(controller: str, snake: str) -> dict:
     return OmegaConf.to_container(cfg, resolve=False)
 
 
-def make_task(num_envs: int = 16, controller: str = "dts", snake: str = "3x3", seed: int = 0,
-              dtype: str = "float32", device: str = "cpu", compile: bool = False,
-              controller_params: dict | None = None, snake_params: dict | None = None,
-              env_params: dict | None = None) -> TargetReaching:
-    """The batched task of `num_envs` snakes from the project's configs plus keyword overrides."""
+def task_config(num_envs: int = 16, controller: str = "dts", snake: str = "3x3", seed: int = 0,
+                dtype: str = "float32", device: str = "cpu", compile: bool = False,
+                controller_params: dict | None = None, snake_params: dict | None = None,
+                env_params: dict | None = None) -> dict:
+    """The run config (controller, snake, env, num_envs, dtype, device, seed) of the project's configs plus
+    keyword overrides: what `make_task` builds, and what an exported checkpoint records."""
     base = compose_config(controller, snake)
-    cfg = {
+    return {
         "controller": {**base["controller"], **(controller_params or {})},
         "snake": {**base["snake"], **(snake_params or {})},
         "env": {**base["env"], **(env_params or {}), "compile": compile},
         "num_envs": num_envs, "dtype": dtype, "device": device, "seed": seed,
     }
-    return build_task(cfg)
+
+
+def make_task(*args: Any, **kw: Any) -> TargetReaching:
+    """The batched task of `num_envs` snakes (arguments as `task_config`)."""
+    return build_task(task_config(*args, **kw))
 
 
 def spaces(task: TargetReaching) -> tuple[gym.spaces.Box, gym.spaces.Box]:

@@ -257,9 +257,7 @@ class Trainer:
         sums: dict[str, float] = {}
         n = 0
         if self.ppo.lr_schedule == "linear":
-            lr = max(self.ppo.lr_min, self.ppo.lr * (1.0 - self.frames / self.ppo.total_frames))
-            for group in self.optim.param_groups:
-                group["lr"] = lr
+            self._set_lr(max(self.ppo.lr_min, self.ppo.lr * (1.0 - self.frames / self.ppo.total_frames)))
         for _ in range(self.ppo.epochs):
             for _ in range(max(1, len(buffer) // buffer._batch_size)):
                 mb = buffer.sample()
@@ -287,6 +285,9 @@ class Trainer:
             lr = max(self.ppo.lr_min, lr / 1.5)
         elif 0.0 < kl < 0.5 * self.ppo.desired_kl:
             lr = min(self.ppo.lr_max, lr * 1.5)
+        self._set_lr(lr)
+
+    def _set_lr(self, lr: float) -> None:
         for group in self.optim.param_groups:
             group["lr"] = lr
 
