@@ -42,15 +42,16 @@ ENV_ID = "SpikingSoft/Snake-v0"
 INFO_KEYS = ("head_distance", "silence", "reached", "destroyed", "game_time")
 
 
-def compose_config(controller: str, snake: str) -> dict:
-    """The project's Hydra config for a controller and snake size, as a plain dict (names checked first)."""
+def compose_config(controller: str, snake: str, overrides: list[str] | tuple[str, ...] = ()) -> dict:
+    """The project's Hydra config for a controller and snake size (and more Hydra `overrides`, e.g. ["ppo=sb3"]),
+    as a plain dict (names checked first)."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
     from omegaconf import OmegaConf
 
     from .cli import check_group_overrides
 
-    overrides = [f"controller={controller}", f"snake={snake}"]
+    overrides = [f"controller={controller}", f"snake={snake}", *overrides]
     msg = check_group_overrides(overrides)
     if msg:
         raise ConfigError(msg)

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from .gym_env import INFO_KEYS, batch_infos, make_task, spaces, to_numpy
+from .task import TargetReaching
 
 try:
     from stable_baselines3.common.vec_env import VecEnv
@@ -32,12 +33,13 @@ except ImportError as e:  # pragma: no cover - exercised only without the extra
 class SnakeVecEnv(VecEnv):
     """`num_envs` snakes as one SB3 VecEnv (module docstring for the step contract)."""
 
-    def __init__(self, num_envs: int = 16, controller: str = "dts", snake: str = "3x3", seed: int = 0,
-                 **task_kw: Any):
-        self.task = make_task(num_envs, controller, snake, seed, **task_kw)
+    def __init__(self, num_envs: int = 16, controller: str = "dts", snake: str = "3x3", seed: int = 0, *,
+                 task: TargetReaching | None = None, **task_kw: Any):
+        """`task`: an already built task (e.g. `config.build_task(run_cfg)`), used instead of the other arguments."""
+        self.task = make_task(num_envs, controller, snake, seed, **task_kw) if task is None else task
         self.render_mode = None
         obs_space, act_space = spaces(self.task)
-        super().__init__(num_envs, obs_space, act_space)
+        super().__init__(self.task.num_envs, obs_space, act_space)
         self._actions: torch.Tensor | None = None
 
     # --- the VecEnv contract ------------------------------------------------------------------------------------

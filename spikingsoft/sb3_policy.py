@@ -72,10 +72,12 @@ def policy(actor: SB3Actor, sample: bool = False):
     return act
 
 
-def export_checkpoint(model, vecnormalize, cfg: dict, path: str | Path, frames: int) -> Path:
+def export_checkpoint(model, vecnormalize, cfg: dict, path: str | Path, frames: int,
+                      extra: dict | None = None) -> Path:
     """Write SB3 `model` (PPO with MlpPolicy) and its VecNormalize (or None) as a SpikingSoft checkpoint.
 
-    cfg: the run's config (controller, snake, env, seed ... as train.py stores it); frames: env steps trained.
+    cfg: the run's config (controller, snake, env, seed ... as train.py stores it); frames: env steps trained;
+    extra: more keys for the checkpoint (the `ppo=sb3` trainer's iteration, trainer name and RNG states).
     """
     from .training import checkpoint as ckpt_io
 
@@ -104,5 +106,5 @@ def export_checkpoint(model, vecnormalize, cfg: dict, path: str | Path, frames: 
             actor.obs_var_eps.fill_(0.0)
     cfg = {**cfg, "sb3": {"hidden": hidden, "activation": activation}}
     state = {"identity": ckpt_io.identity(cfg), "config": cfg, "actor": actor.state_dict(),
-             "policy_format": FORMAT, "frames": int(frames)}
+             "policy_format": FORMAT, "frames": int(frames), **(extra or {})}
     return ckpt_io.save_atomic(state, Path(path))

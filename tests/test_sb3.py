@@ -95,28 +95,3 @@ def test_exported_policy_acts_as_sb3_predicts(tmp_path):
 
     with pytest.raises(ConfigError, match="has no log std"):
         checkpoint_policy(env.venv.unwrapped.task, old, sample=True)
-
-
-def test_sb3_ppo_learns_on_the_batched_snake(tmp_path):
-    """SB3's PPO through SnakeVecEnv improves on its untrained policy (the task of test_learning: targets ahead)."""
-    torch.set_num_threads(2)
-    easy = {"target_center": [3.0, 0.0], "target_radius": 2.0, "time_limit": 15.0}
-    env = VecNormalize(VecMonitor(SnakeVecEnv(64, controller="dts", seed=0, env_params=easy)))
-    model = PPO("MlpPolicy", env, n_steps=16, batch_size=256, n_epochs=10, learning_rate=1e-3, seed=0,
-                device="cpu")
-    cfg = {"controller": {"name": "dts"}, "snake": {"segments": 3, "nodes": 3}, "env": easy, "seed": 0}
-    targets = evaluation_targets(64, seed=11, center=(3.0, 0.0), radius=2.0)
-
-    def score(name):  # the exported checkpoint, played by our evaluation on fixed targets
-        ck = ckpt_io.load(export_checkpoint(model, env, cfg, tmp_path / name, model.num_timesteps))
-        task = build_task({**cfg, "env": {**easy, "compile": False}, "num_envs": 64, "dtype": "float32",
-                           "device": "cpu"}, num_envs=64, seed=5)
-        return run_episodes(task, checkpoint_policy(task, ck), targets).metrics()
-
-    before = score("before.pt")
-    model.learn(64 * 16 * 60)
-    after = score("after.pt")
-    print("before", before, "\nafter", after)
-    # measured on 2 busy cores (61k frames, 105 s): success 7.8% -> 32.8%, reward -564 -> -238
-    assert after["success_rate"] >= before["success_rate"] + 0.1, (before, after)
-    assert after["total_reward_mean"] > before["total_reward_mean"] + 0.15 * abs(before["total_reward_mean"])

@@ -45,6 +45,8 @@ LR_SCHEDULES = ("fixed", "kl", "linear")
 
 @dataclass(frozen=True)
 class PPOConfig:
+    trainer: str = "torchrl"
+    """This recipe; `sb3` is Stable-Baselines3's (training.sb3_trainer.SB3Config, conf/ppo/sb3.yaml)."""
     total_frames: int = 10_000_000
     steps_per_env: int = 16
     time_limit: float = 25.0

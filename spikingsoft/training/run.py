@@ -31,10 +31,30 @@ def explicit_overrides() -> dict[str, str]:
     return out
 
 
-def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
-    """Train as configured (or continue `resume`); returns the run folder."""
+TRAINERS = ("torchrl", "sb3")
+"""ppo.trainer values: our TorchRL PPO (conf/ppo/default.yaml) or Stable-Baselines3's (conf/ppo/sb3.yaml)."""
+
+
+def make_trainer(cfg: dict, run_dir: Path, resume: dict | None = None):
+    """The trainer `cfg["ppo"]["trainer"]` names, built from cfg (and a loaded checkpoint to continue)."""
+    name = cfg.get("ppo", {}).get("trainer", "torchrl")
+    if name not in TRAINERS:
+        raise ConfigError(f"ppo.trainer={name!r} is not valid; accepted: {', '.join(TRAINERS)}.")
+    if resume is not None and resume.get("policy_format") == "sb3" and name != "sb3":
+        raise ConfigError(f"{resume.get('path', '')!r} is a Stable-Baselines3 policy exported by an earlier "
+                          "benchmarks/sb3_compare.py, not a train.py run: evaluate.py plays it, train.py cannot "
+                          "continue it.")
+    if name == "sb3":
+        from .sb3_trainer import SB3Trainer
+
+        return SB3Trainer(cfg, run_dir, resume=resume)
     from .ppo import Trainer
 
+    return Trainer(cfg, run_dir, resume=resume)
+
+
+def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
+    """Train as configured (or continue `resume`); returns the run folder."""
     c = to_dict(cfg)
     resume = c.pop("resume", None)
     if resume:
@@ -58,12 +78,12 @@ def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
         run_dir = Path(ck["path"]).parent
         ckpt_io.remove_stale_temps(run_dir)
         set_threads(run_cfg | {"threads": c.get("threads", "auto")})
-        trainer = Trainer(run_cfg, run_dir, resume=ck)
+        trainer = make_trainer(run_cfg, run_dir, resume=ck)
         print(f"resuming {run_dir} at iteration {trainer.iteration} ({trainer.frames} frames)")
     else:
         run_dir = Path(output_dir)
         set_threads(c)
-        trainer = Trainer(c, run_dir)
+        trainer = make_trainer(c, run_dir)
     trainer.train(progress=progress)
     from .logs import plot_curves
 

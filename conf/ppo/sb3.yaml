@@ -1,0 +1,31 @@
+# @package _global_
+# Stable-Baselines3's PPO at its documented defaults (the paper's library): `train.py ppo=sb3`.
+# MlpPolicy (2x64 tanh actor and critic, Gaussian with a state-independent log std), VecNormalize on observations
+# and rewards, 50 s training episodes. dts 3x3 seed 0: 72.2% success at 1e7 frames on the 1000 fixed targets
+# (results/sb3/). Keys shared with conf/ppo/default.yaml mean the same; SB3's own names in brackets.
+num_envs: 16               # snakes stepped together (SB3's n_envs)
+ppo:
+  trainer: sb3
+  total_frames: 10000000
+  steps_per_env: 2048      # [n_steps] rollout: num_envs x steps_per_env = 32768 frames
+  epochs: 10               # [n_epochs]
+  minibatch_size: 64       # [batch_size]
+  lr: 3.0e-4               # [learning_rate]
+  lr_schedule: fixed       # fixed or linear (to lr_min at total_frames)
+  lr_min: 0.0
+  gamma: 0.99
+  lmbda: 0.95              # [gae_lambda]
+  clip_epsilon: 0.2        # [clip_range]
+  entropy_coeff: 0.0       # [ent_coef]
+  critic_coeff: 0.5        # [vf_coef]
+  max_grad_norm: 0.5
+  normalize_advantage: true
+  norm_obs: true           # VecNormalize: observations by running mean/std, clipped to +-clip_obs
+  norm_reward: true        # VecNormalize: rewards / running std of the discounted return
+  clip_obs: 10.0
+  time_limit: 50.0         # training episode length, s
+  end_at_touch: true
+  stagger_start: false
+  hidden: [64, 64]
+  checkpoint_every: 5      # iterations (rollouts of 32768 frames at the defaults)
+  snapshots: [1000000, 3000000]

@@ -1,0 +1,275 @@
+"""PPO by Stable-Baselines3 (`train.py ppo=sb3`): the paper's library at its documented defaults, in our run folder.
+
+The run trains SB3's `PPO("MlpPolicy")` (separate 2x64 tanh actor and critic, a diagonal Gaussian with a
+state-independent log std, actions clipped to the controller's box) on the batched snake through
+`spikingsoft.sb3.SnakeVecEnv`, under `VecMonitor` and `VecNormalize` (running observation mean/std, clipped to
+±`clip_obs`; rewards divided by the running std of the discounted return). One iteration = one SB3 rollout of
+num_envs x steps_per_env frames, then `epochs` passes of minibatches of `minibatch_size`.
+
+The run folder has what a torchrl run has, so evaluate.py, the figures and `train.py resume=RUN` treat both alike:
+`checkpoint.pt` (the policy exported by `spikingsoft.sb3_policy.export_checkpoint`, plus the run's config, frames,
+iteration and RNG states), `logs/csv/scalars/<metric>.csv` (episode_reward, success_rate, destruction_rate,
+silence_rate, step_reward: the paper's unscaled rewards; fps, collect_s, update_s, lr; entropy, loss_objective,
+loss_critic, kl_approx, clip_fraction, std from SB3's update), `snapshots/`, `training_curves.png`; and SB3's own
+`sb3_model.zip` + `vecnormalize.pkl`, from which a resume continues. All three files are rewritten atomically,
+the exported checkpoint last, every `checkpoint_every` iterations and at the end.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..config import build_task
+from ..errors import ConfigError
+from ..settings import from_dict, whole_number
+from . import checkpoint as ckpt_io
+
+log = logging.getLogger(__name__)
+
+TRAINER = "sb3"
+MODEL, NORM = "sb3_model.zip", "vecnormalize.pkl"
+LR_SCHEDULES = ("fixed", "linear")
+
+SB3_LOGS = {"train/entropy_loss": "entropy", "train/policy_gradient_loss": "loss_objective",
+            "train/value_loss": "loss_critic", "train/approx_kl": "kl_approx", "train/clip_fraction": "clip_fraction",
+            "train/std": "std"}
+"""SB3 logger keys of an update -> our metric names (entropy_loss is minus the entropy)."""
+
+
+@dataclass(frozen=True)
+class SB3Config:
+    """`ppo=sb3`. Keys shared with the torchrl recipe (PPOConfig) mean the same; SB3's names in brackets."""
+
+    trainer: str = TRAINER
+    total_frames: int = 10_000_000
+    steps_per_env: int = 2048      # [n_steps] rollout length per snake
+    epochs: int = 10               # [n_epochs]
+    minibatch_size: int = 64       # [batch_size]
+    lr: float = 3e-4               # [learning_rate]
+    lr_schedule: str = "fixed"
+    """`fixed`, or `linear`: lr · (1 − frames / total_frames), not below lr_min (SB3's progress_remaining)."""
+    lr_min: float = 0.0
+    gamma: float = 0.99
+    lmbda: float = 0.95            # [gae_lambda]
+    clip_epsilon: float = 0.2      # [clip_range]
+    entropy_coeff: float = 0.0     # [ent_coef]
+    critic_coeff: float = 0.5      # [vf_coef]
+    max_grad_norm: float = 0.5
+    normalize_advantage: bool = True
+    norm_obs: bool = True          # VecNormalize(norm_obs)
+    norm_reward: bool = True       # VecNormalize(norm_reward): rewards / running std of the discounted return
+    clip_obs: float = 10.0
+    time_limit: float = 50.0       # training episode length, s
+    end_at_touch: bool = True
+    stagger_start: bool = False
+    hidden: tuple[int, ...] = (64, 64)
+    checkpoint_every: int = 5      # iterations (rollouts)
+    snapshots: tuple[int, ...] = ()
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SB3Config":
+        c = from_dict(cls, d, "ppo")
+        for k in ("total_frames", "steps_per_env", "epochs", "minibatch_size", "checkpoint_every"):
+            whole_number(getattr(c, k), f"ppo.{k}", 1)
+        for k in ("lr", "time_limit", "clip_epsilon", "max_grad_norm", "clip_obs"):
+            if not getattr(c, k) > 0:
+                raise ConfigError(f"ppo.{k}={getattr(c, k)!r} is not valid: it must be positive.")
+        for k in ("entropy_coeff", "critic_coeff", "lr_min"):
+            if not getattr(c, k) >= 0:
+                raise ConfigError(f"ppo.{k}={getattr(c, k)!r} is not valid: it must be >= 0.")
+        if not 0 < c.gamma <= 1:
+            raise ConfigError(f"ppo.gamma={c.gamma} is not valid: it must lie in (0, 1].")
+        if not 0 <= c.lmbda <= 1:
+            raise ConfigError(f"ppo.lmbda={c.lmbda} is not valid: it must lie in [0, 1].")
+        if c.lr_schedule not in LR_SCHEDULES:
+            raise ConfigError(f"ppo.lr_schedule={c.lr_schedule!r} is not valid with ppo=sb3; accepted: "
+                              f"{', '.join(LR_SCHEDULES)}.")
+        for f in c.snapshots:
+            whole_number(f, "ppo.snapshots", 1)
+        if not (c.hidden and all(h >= 1 for h in c.hidden)):
+            raise ConfigError(f"ppo.hidden={list(c.hidden)} is not valid: it needs one or more layer widths >= 1.")
+        return c
+
+
+def _require_sb3():
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        raise ConfigError("ppo=sb3 needs Stable-Baselines3, which is not installed; install it with "
+                          "pip install -e '.[sb3]'.") from None
+
+
+class LinearLR:
+    """SB3 learning-rate schedule: progress_remaining (1 -> 0 over the run) -> max(lr_min, lr · progress)."""
+
+    def __init__(self, lr: float, lr_min: float = 0.0, linear: bool = False):
+        self.lr, self.lr_min, self.linear = lr, lr_min, linear
+
+    def __call__(self, progress_remaining: float) -> float:
+        return max(self.lr_min, self.lr * progress_remaining) if self.linear else self.lr
+
+
+class SB3Trainer:
+    """Builds SB3's PPO from a resolved config dict and trains into `run_dir` (module docstring for the files)."""
+
+    def __init__(self, cfg: dict, run_dir: str | Path, resume: dict | None = None):
+        _require_sb3()
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+        from ..sb3 import SnakeVecEnv
+
+        self.cfg = {k: v for k, v in cfg.items() if k != "sb3"}  # "sb3": the exported layout, rewritten on save
+        self.run_dir = Path(run_dir)
+        self.ppo = SB3Config.from_dict(self.cfg.get("ppo", {}))
+        self.seed = whole_number(self.cfg.get("seed", 0), "seed")
+        torch.manual_seed(self.seed)
+        self.task = build_task(self.cfg, time_limit=self.ppo.time_limit, end_at_touch=self.ppo.end_at_touch,
+                               stagger_start=self.ppo.stagger_start)
+        monitor = VecMonitor(SnakeVecEnv(task=self.task))
+        self.frames_per_batch = self.task.num_envs * self.ppo.steps_per_env
+        lr = LinearLR(self.ppo.lr, self.ppo.lr_min, self.ppo.lr_schedule == "linear")
+        p = self.ppo
+        model_zip, norm_pkl = self.run_dir / MODEL, self.run_dir / NORM
+        if resume is not None:
+            if not (model_zip.is_file() and norm_pkl.is_file()):
+                raise ConfigError(f"{str(self.run_dir)!r} has no {MODEL} and {NORM} to resume this ppo=sb3 run from; "
+                                  "start a new run.")
+            self.env = VecNormalize.load(str(norm_pkl), monitor)
+            self.model = PPO.load(str(model_zip), env=self.env, device="cpu",
+                                  custom_objects={"learning_rate": lr, "lr_schedule": lr})
+            self.model._last_obs = None  # the snakes are new: learn() resets them
+            if "rng" in resume:
+                torch.set_rng_state(resume["rng"]["torch"])
+                self.task.generator.set_state(resume["rng"]["task"])
+        else:
+            self.env = VecNormalize(monitor, norm_obs=p.norm_obs, norm_reward=p.norm_reward, clip_obs=p.clip_obs,
+                                    gamma=p.gamma)
+            self.model = PPO(
+                "MlpPolicy", self.env, learning_rate=lr, n_steps=p.steps_per_env, batch_size=p.minibatch_size,
+                n_epochs=p.epochs, gamma=p.gamma, gae_lambda=p.lmbda, clip_range=p.clip_epsilon,
+                ent_coef=p.entropy_coeff, vf_coef=p.critic_coeff, max_grad_norm=p.max_grad_norm,
+                normalize_advantage=p.normalize_advantage, seed=self.seed, device="cpu", verbose=0,
+                policy_kwargs={"net_arch": {"pi": list(p.hidden), "vf": list(p.hidden)},
+                               "activation_fn": torch.nn.Tanh},
+            )
+        self.frames = int(self.model.num_timesteps)
+        self.iteration = self.frames // self.frames_per_batch
+
+    # --- checkpoints ---------------------------------------------------------------------------------------------
+    def save(self, path: Path | None = None) -> Path:
+        """SB3's model and normaliser, then the exported checkpoint (atomically, in that order)."""
+        from ..sb3_policy import export_checkpoint
+
+        if path is None:
+            for name, write in ((MODEL, self.model.save), (NORM, self.env.save)):
+                final = self.run_dir / name
+                tmp = final.with_name(f".{final.stem}.tmp{final.suffix}")
+                write(str(tmp))
+                os.replace(tmp, final)
+        extra = {"iteration": self.iteration, "trainer": TRAINER,
+                 "rng": {"torch": torch.get_rng_state(), "task": self.task.generator.get_state()}}
+        return export_checkpoint(self.model, self.env, self.cfg, path or self.run_dir / ckpt_io.FILENAME,
+                                 self.frames, extra=extra)
+
+    # --- training ----------------------------------------------------------------------------------------------
+    def train(self, progress: bool = True, on_iteration=None) -> dict:
+        """Train until total_frames; returns the last iteration's metrics."""
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        from .logs import RunLogger
+        from .ppo import _progress
+
+        remaining = self.ppo.total_frames - self.frames
+        if remaining <= 0:
+            log.info("nothing to do: %d frames already trained", self.frames)
+            return {}
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        logger = RunLogger(self.run_dir, first_iteration=self.iteration)
+        bar = _progress(self.ppo.total_frames, self.frames, progress)
+        trainer = self
+
+        class Iteration(BaseCallback):
+            """Per-rollout statistics; logs an iteration once SB3's update that follows it has run."""
+
+            def __init__(self):
+                super().__init__()
+                self.pending: dict | None = None
+                self.last: dict = {}
+                self.t = time.perf_counter()
+
+            def _on_rollout_start(self) -> None:
+                self.flush()
+                self.rewards, self.reached, self.destroyed, self.silence, self.step_reward = [], [], [], [], []
+                self.t = time.perf_counter()
+
+            def _on_step(self) -> bool:
+                infos, dones = self.locals["infos"], self.locals["dones"]
+                self.silence.append(float(np.mean([i["silence"] for i in infos])))
+                self.step_reward.append(float(np.mean(trainer.env.get_original_reward())))
+                for info, done in zip(infos, dones):
+                    if done and "episode" in info:
+                        self.rewards.append(info["episode"]["r"])
+                        self.reached.append(bool(info["reached"]))
+                        self.destroyed.append(bool(info["destroyed"]))
+                return True
+
+            def _on_rollout_end(self) -> None:
+                nan = float("nan")
+                n = len(self.rewards)
+                self.pending = {
+                    "episodes": n,
+                    "episode_reward": float(np.mean(self.rewards)) if n else nan,
+                    "success_rate": float(np.mean(self.reached)) if n else nan,
+                    "destruction_rate": float(np.mean(self.destroyed)) if n else nan,
+                    "step_reward": float(np.mean(self.step_reward)),
+                    "silence_rate": float(np.mean(self.silence)),
+                    "collect_s": time.perf_counter() - self.t,
+                    "lr": float(self.model.lr_schedule(self.model._current_progress_remaining)),
+                }
+                self.t = time.perf_counter()
+
+            def flush(self) -> None:
+                """Log the pending rollout with the update that followed it, checkpoint, snapshot."""
+                if self.pending is None:
+                    return
+                m = self.pending
+                self.pending = None
+                m["update_s"] = time.perf_counter() - self.t
+                values = self.model.logger.name_to_value
+                for k, name in SB3_LOGS.items():
+                    if k in values:
+                        m[name] = -float(values[k]) if name == "entropy" else float(values[k])
+                before = trainer.frames
+                trainer.frames = int(self.model.num_timesteps)
+                trainer.iteration += 1
+                m["frames"] = trainer.frames
+                m["fps"] = (trainer.frames - before) / max(m["collect_s"] + m["update_s"], 1e-9)
+                logger.log(trainer.iteration, m)
+                if trainer.iteration % trainer.ppo.checkpoint_every == 0:
+                    trainer.save()
+                for mark in trainer.ppo.snapshots:
+                    if before < mark <= trainer.frames:
+                        trainer.save(trainer.run_dir / "snapshots" / f"checkpoint_{trainer.frames}.pt")
+                bar.update(trainer.frames - before)
+                bar.set_postfix(reward=f"{m['episode_reward']:.0f}", success=f"{m['success_rate']:.0%}",
+                                destroyed=f"{m['destruction_rate']:.0%}", fps=f"{m['fps']:.0f}")
+                self.last = m
+                if on_iteration is not None:
+                    on_iteration(trainer, m)
+
+        cb = Iteration()
+        # SB3 rounds up to whole rollouts, as the torchrl trainer does
+        self.model.learn(remaining, callback=cb, reset_num_timesteps=False)
+        cb.flush()
+        bar.close()
+        self.save()
+        logger.close()
+        return cb.last
