@@ -4,14 +4,16 @@ Three figures, in one process:
 1. PyElastica 1.0.0 stepping the same 3x3 snake as `sim_throughput.py` does (one rod, one process); its
    rod-substeps/s / 500 are env steps/s (2 Hz control), before any controller, policy or PPO cost;
 2. our bare env (`TargetReaching`) at the training batch size, random actions, partial resets;
-3. the full training loop (`Trainer` on the composed Hydra config: the defaults plus any overrides), timed over
-   `--iterations` PPO iterations after `--warmup` (kernel builds and compiles excluded).
+3. the full training loop (the trainer of the composed Hydra config: the defaults plus any overrides, `ppo=sb3`
+   for Stable-Baselines3's), timed over `--iterations` PPO iterations after `--warmup` (kernel builds and compiles
+   excluded).
 
 Prints each figure, the share of training wall time spent collecting and updating, and last
 `train_speedup_vs_pyelastica: X` = training frames/s over PyElastica env steps/s.
 
     python benchmarks/train_throughput.py [--iterations 8] [--warmup 2] [OVERRIDE ...]
     python benchmarks/train_throughput.py env.kernel=torch          # the per-substep torch kernel instead
+    python benchmarks/train_throughput.py ppo=sb3 num_envs=64 ppo.steps_per_env=512 --iterations 2 --warmup 1
 """
 
 from __future__ import annotations
@@ -61,14 +63,14 @@ def time_env(cfg: dict, steps: int, reps: int = 3) -> float:
 
 def time_training(cfg: dict, warmup: int, iterations: int) -> dict:
     """Median frames/s, collection and update seconds per iteration of the training loop, after warm-up."""
-    from spikingsoft.training.ppo import Trainer
+    from spikingsoft.training.run import make_trainer
 
     per_iter = cfg["num_envs"] * cfg["ppo"]["steps_per_env"]
     cfg = {**cfg, "ppo": {**cfg["ppo"], "total_frames": per_iter * (warmup + iterations),
                           "checkpoint_every": 10**9}}
     rows: list[dict] = []
     with tempfile.TemporaryDirectory() as d:
-        trainer = Trainer(cfg, d)
+        trainer = make_trainer(cfg, d)
         trainer.train(progress=False, on_iteration=lambda t, m: rows.append(dict(m)))
     timed = rows[warmup:]
     collect = statistics.median(r["collect_s"] for r in timed)

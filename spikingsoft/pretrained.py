@@ -74,6 +74,14 @@ CHECK_EPISODES = 8
 """The index keeps the outcomes of this many episodes (eval_seed 2024) for the test that re-evaluates each policy."""
 
 
+def _trainer(ck: dict) -> str:
+    """Who trained a checkpoint, for the index: train.py (TorchRL), train.py ppo=sb3, or SB3 through the earlier
+    benchmarks/sb3_compare.py."""
+    if ck.get("trainer") == "sb3":
+        return "train.py ppo=sb3"
+    return "Stable-Baselines3 PPO" if ck.get("policy_format") == "sb3" else "train.py"
+
+
 def add(name: str, run: str | Path, evaluation: str | Path, command: str) -> dict:
     """Ship `run`'s checkpoint as pretrained/<name>/checkpoint.pt with its 1000-target evaluation
     (`evaluation`: the metrics.json evaluate.py wrote for it) and the training command, then rewrite the index.
@@ -110,7 +118,7 @@ def add(name: str, run: str | Path, evaluation: str | Path, command: str) -> dic
         "frames": int(ck["frames"]), "episodes": int(m["episodes"]), "eval_seed": 2024,
         "success": m["success_rate"], "game_time": m["game_time_mean"], "total_reward": m["total_reward_mean"],
         "silence": m["silence_rate"], "command": command, "label": check["label"],
-        "trainer": "Stable-Baselines3 PPO" if ck.get("policy_format") == "sb3" else "train.py",
+        "trainer": _trainer(ck),
         "first_episodes": [int(r.split(",")[3]) for r in rows],
     }
     INDEX_JSON.write_text(json.dumps(index, indent=1, sort_keys=True) + "\n")
