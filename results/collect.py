@@ -2,7 +2,8 @@
 
     python results/collect.py results/table1 EVAL_DIR RUN_DIR[=NAME] [RUN_DIR[=NAME] ...]
 
-For each run: results/<table>/runs/<NAME>/ gets checkpoint.pt, logs/csv/scalars/*.csv, training_curves.png and
+For each run: results/<table>/runs/<NAME>/ gets checkpoint.pt (and a `ppo=sb3` run's sb3_model.zip and
+vecnormalize.pkl, so `train.py resume=` continues it), logs/csv/scalars/*.csv, training_curves.png and
 metrics.json (that run's entry of EVAL_DIR/metrics.json, which evaluate.py wrote for all of them together, plus
 the run's frames and training wall time from its CSV logs). EVAL_DIR's table.md, metrics.json and episodes CSVs are
 copied to results/<table>/evaluation/.
@@ -32,8 +33,9 @@ def main(argv: list[str]) -> None:
         (dst / "logs" / "csv").mkdir(parents=True, exist_ok=True)
         shutil.copy(src / "checkpoint.pt", dst / "checkpoint.pt")
         shutil.copytree(src / "logs" / "csv" / "scalars", dst / "logs" / "csv" / "scalars", dirs_exist_ok=True)
-        if (src / "training_curves.png").exists():
-            shutil.copy(src / "training_curves.png", dst / "training_curves.png")
+        for extra in ("training_curves.png", "sb3_model.zip", "vecnormalize.pkl"):  # SB3's: train.py resume needs them
+            if (src / extra).exists():
+                shutil.copy(src / extra, dst / extra)
         s = read_scalars(src)
         entry = dict(by_ckpt.get(str(src), {}))
         entry["frames"] = int(s["frames"][-1][1]) if s.get("frames") else None
