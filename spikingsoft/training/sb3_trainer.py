@@ -146,8 +146,10 @@ class SB3Trainer:
             self.model = PPO.load(str(model_zip), env=self.env, device="cpu",
                                   custom_objects={"learning_rate": lr, "lr_schedule": lr})
             self.model._last_obs = None  # the snakes are new: learn() resets them
-            if "rng" in resume:
+            if "rng" in resume:  # after PPO.load, which reseeds torch and numpy with the run's seed
                 torch.set_rng_state(resume["rng"]["torch"])
+                if "numpy" in resume["rng"]:
+                    np.random.set_state(resume["rng"]["numpy"])
                 self.task.generator.set_state(resume["rng"]["task"])
         else:
             self.env = VecNormalize(monitor, norm_obs=p.norm_obs, norm_reward=p.norm_reward, clip_obs=p.clip_obs,
@@ -175,7 +177,8 @@ class SB3Trainer:
                 write(str(tmp))
                 os.replace(tmp, final)
         extra = {"iteration": self.iteration, "trainer": TRAINER,
-                 "rng": {"torch": torch.get_rng_state(), "task": self.task.generator.get_state()}}
+                 "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(),
+                         "task": self.task.generator.get_state()}}
         return export_checkpoint(self.model, self.env, self.cfg, path or self.run_dir / ckpt_io.FILENAME,
                                  self.frames, extra=extra)
 
