@@ -19,6 +19,7 @@ ppo:
   entropy_coeff: 0.0       # [ent_coef]
   critic_coeff: 0.5        # [vf_coef]
   max_grad_norm: 0.5
+  target_kl: null          # [target_kl] a number: stop an update's epochs once the approximate KL passes 1.5x it
   normalize_advantage: true
   norm_obs: true           # VecNormalize: observations by running mean/std, clipped to +-clip_obs
   norm_reward: true        # VecNormalize: rewards / running std of the discounted return

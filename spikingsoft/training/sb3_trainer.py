@@ -62,6 +62,8 @@ class SB3Config:
     entropy_coeff: float = 0.0     # [ent_coef]
     critic_coeff: float = 0.5      # [vf_coef]
     max_grad_norm: float = 0.5
+    target_kl: float | None = None
+    """[target_kl] stop an update's epochs once the approximate KL from the rollout's policy passes 1.5 x this."""
     normalize_advantage: bool = True
     norm_obs: bool = True          # VecNormalize(norm_obs)
     norm_reward: bool = True       # VecNormalize(norm_reward): rewards / running std of the discounted return
@@ -84,6 +86,8 @@ class SB3Config:
         for k in ("entropy_coeff", "critic_coeff", "lr_min"):
             if not getattr(c, k) >= 0:
                 raise ConfigError(f"ppo.{k}={getattr(c, k)!r} is not valid: it must be >= 0.")
+        if c.target_kl is not None and not (isinstance(c.target_kl, (int, float)) and c.target_kl > 0):
+            raise ConfigError(f"ppo.target_kl={c.target_kl!r} is not valid: it must be a positive number or null.")
         if not 0 < c.gamma <= 1:
             raise ConfigError(f"ppo.gamma={c.gamma} is not valid: it must lie in (0, 1].")
         if not 0 <= c.lmbda <= 1:
@@ -158,7 +162,7 @@ class SB3Trainer:
                 "MlpPolicy", self.env, learning_rate=lr, n_steps=p.steps_per_env, batch_size=p.minibatch_size,
                 n_epochs=p.epochs, gamma=p.gamma, gae_lambda=p.lmbda, clip_range=p.clip_epsilon,
                 ent_coef=p.entropy_coeff, vf_coef=p.critic_coeff, max_grad_norm=p.max_grad_norm,
-                normalize_advantage=p.normalize_advantage, seed=self.seed, device="cpu", verbose=0,
+                normalize_advantage=p.normalize_advantage, target_kl=p.target_kl, seed=self.seed, device="cpu", verbose=0,
                 policy_kwargs={"net_arch": {"pi": list(p.hidden), "vf": list(p.hidden)},
                                "activation_fn": torch.nn.Tanh},
             )
