@@ -33,7 +33,8 @@ def tiny_cfg(total=48, **ppo):
 
 
 def test_run_folder_checkpoint_logs_snapshots_and_resume(tmp_path):
-    t = make_trainer(tiny_cfg(total=36, snapshots=[20]), tmp_path)
+    t = make_trainer(tiny_cfg(total=36, snapshots=[20], target_kl=0.03), tmp_path)
+    assert (t.model.n_steps, t.model.batch_size, t.model.n_epochs, t.model.target_kl) == (3, 6, 2, 0.03)
     t.train(progress=False)
     ck = ckpt_io.load(tmp_path)
     assert ck["policy_format"] == "sb3" and ck["trainer"] == "sb3"
@@ -82,6 +83,7 @@ def test_ppo_sb3_composes_sb3_defaults():
     ({"reward_scale": 0.01}, "unknown ppo setting(s) ['reward_scale']"),
     ({"minibatch_size": 0}, "ppo.minibatch_size=0 is not valid: it must be a whole number >= 1."),
     ({"trainer": "jax"}, "ppo.trainer='jax' is not valid; accepted: torchrl, sb3."),
+    ({"target_kl": -0.01}, "ppo.target_kl=-0.01 is not valid: it must be a positive number or null."),
 ])
 def test_config_errors_are_one_sentence(tmp_path, patch, needle):
     with pytest.raises(ConfigError) as e:
