@@ -1,9 +1,9 @@
 """A second opinion on our PPO: Stable-Baselines3's PPO (`train.py ppo=sb3`) beside one of our runs, on the same
 evaluation targets.
 
-Trains (or continues) `train.py ppo=sb3` (SB3's documented defaults, conf/ppo/sb3.yaml: MlpPolicy 2x64 tanh, lr 3e-4,
-n_steps 2048 x 16 snakes, batch 64, 10 epochs, no entropy bonus, VecNormalize on observations and rewards, 50 s
-episodes) into `--out` for `--frames` env steps; with `--ours RUN` it then evaluates both runs on the same
+Trains (or continues) `train.py ppo=sb3` (conf/ppo/sb3.yaml: SB3's documented defaults, MlpPolicy 2x64 tanh,
+lr 3e-4, batch 64, 10 epochs, no entropy bonus, VecNormalize on observations and rewards, 50 s episodes, but
+n_steps 512 x 16 snakes; `--n-steps 2048` for SB3's own) into `--out` for `--frames` env steps; with `--ours RUN` it then evaluates both runs on the same
 `--episodes` targets with evaluate.py, deterministic and sampled actions, and prints both success rates with each
 run's median training frames/s.
 
@@ -36,6 +36,8 @@ def train(args) -> None:
                f"hydra.run.dir={out}"]
         if args.time_limit is not None:
             cmd.append(f"ppo.time_limit={args.time_limit}")
+        if args.n_steps is not None:
+            cmd.append(f"ppo.steps_per_env={args.n_steps}")
     subprocess.run([sys.executable, str(ROOT / "train.py"), *cmd], check=True, cwd=ROOT)
 
 
@@ -59,7 +61,7 @@ def evaluate(args) -> None:
             res[name, policy] = json.loads((d / "metrics.json").read_text())["runs"][0]["metrics"]
     fps = {name: median_fps(run) for name, run in runs.items()}
     print(f"\n{args.episodes} targets (eval_seed {args.eval_seed}), 50 s; success (game time) deterministic | sampled:")
-    for name, title in (("ours", "ours (train.py)"), ("sb3", "SB3 PPO")):
+    for name, title in (("ours", "--ours run"), ("sb3", "ppo=sb3")):
         d, s = res[name, "trained"], res[name, "sampled"]
         print(f"  {title:16s} {d['success_rate']:.1%} ({d['game_time_mean']:.1f} s) | {s['success_rate']:.1%} "
               f"({s['game_time_mean']:.1f} s); training {fps[name]:.0f} frames/s (median)")
@@ -74,8 +76,9 @@ def main() -> None:
     p.add_argument("--snake", default="3x3")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--time-limit", type=float, default=None, help="training episode length, s (default: 50)")
+    p.add_argument("--n-steps", type=int, default=None, help="SB3's n_steps (default: conf/ppo/sb3.yaml's 512)")
     p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--ours", default=None, help="one of our run folders to evaluate beside the SB3 policy")
+    p.add_argument("--ours", default=None, help="another run folder (e.g. a ppo=torchrl run) to evaluate beside the SB3 policy")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--eval-seed", type=int, default=2024)
     args = p.parse_args()

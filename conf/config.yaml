@@ -4,9 +4,9 @@ defaults:
   - controller: dts
   - snake: 3x3
   - env: default
-  - ppo: default
+  - ppo: sb3       # the training recipe: sb3 (Stable-Baselines3's PPO), torchrl (ours), smoke (a minute)
 
-num_envs: 256      # snakes simulated together (the TorchRL batch)
+num_envs: 256      # snakes simulated together with ppo=torchrl (the default recipe, ppo=sb3, sets 16)
 device: cpu        # cpu or cuda
 dtype: float32     # float32 for speed, float64 for parity with PyElastica
 seed: 0

@@ -1,5 +1,6 @@
 """`train.py ppo=sb3`: Stable-Baselines3's PPO writing a train.py run folder (checkpoint, logs, snapshots, resume)."""
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -70,12 +71,18 @@ def test_linear_schedule_reaches_lr_min():
     assert LinearLR(3e-4)(0.1) == pytest.approx(3e-4)
 
 
-def test_ppo_sb3_composes_sb3_defaults():
-    cfg = compose_config("dts", "3x3", ["ppo=sb3"])
-    assert cfg["num_envs"] == 16
+def test_sb3_is_the_default_recipe_and_torchrl_a_choice():
+    cfg = compose_config("dts", "3x3")
+    assert cfg["num_envs"] == 16 and cfg["ppo"]["trainer"] == "sb3"
     c = SB3Config.from_dict(cfg["ppo"])
-    assert (c.steps_per_env, c.minibatch_size, c.epochs, c.lr, c.entropy_coeff, c.time_limit) == \
-        (2048, 64, 10, 3e-4, 0.0, 50.0)
+    assert (c.steps_per_env, c.minibatch_size, c.epochs, c.lr, c.entropy_coeff, c.time_limit, c.target_kl) == \
+        (512, 64, 10, 3e-4, 0.0, 50.0, None)
+    assert c.snapshots == (1_000_000, 3_000_000)
+    assert dataclasses.replace(c, snapshots=()) == SB3Config()  # the dataclass's defaults are the config's
+    torchrl = compose_config("dts", "3x3", ["ppo=torchrl"])
+    assert torchrl["num_envs"] == 256 and torchrl["ppo"].get("trainer", "torchrl") == "torchrl"
+    smoke = compose_config("dts", "3x3", ["ppo=smoke"])
+    assert smoke["ppo"]["obs_norm"] == "whiten" and smoke["ppo"]["total_frames"] == 192
 
 
 @pytest.mark.parametrize("patch, needle", [

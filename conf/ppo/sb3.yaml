@@ -1,13 +1,14 @@
 # @package _global_
-# Stable-Baselines3's PPO at its documented defaults (the paper's library): `train.py ppo=sb3`.
-# MlpPolicy (2x64 tanh actor and critic, Gaussian with a state-independent log std), VecNormalize on observations
-# and rewards, 50 s training episodes. dts 3x3 seed 0: 72.2% success at 1e7 frames on the 1000 fixed targets
-# (results/sb3/). Keys shared with conf/ppo/default.yaml mean the same; SB3's own names in brackets.
+# The default recipe: Stable-Baselines3's PPO (the paper's library) at its documented defaults except
+# n_steps = 512 (SB3's is 2048). MlpPolicy (2x64 tanh actor and critic, Gaussian with a state-independent log std),
+# VecNormalize on observations and rewards, 50 s training episodes. dts 3x3 seed 0 on the 1000 fixed targets:
+# 70.4% at 5e6 frames, see results/sb3/ (SB3's n_steps 2048: 41.2% at 5.2e6, 72.2% at 1e7; ours, ppo=torchrl,
+# 57.8% at 5e6). Keys shared with conf/ppo/torchrl.yaml mean the same; SB3's own names in brackets.
 num_envs: 16               # snakes stepped together (SB3's n_envs)
 ppo:
   trainer: sb3
   total_frames: 10000000
-  steps_per_env: 2048      # [n_steps] rollout: num_envs x steps_per_env = 32768 frames
+  steps_per_env: 512       # [n_steps] rollout: num_envs x steps_per_env = 8192 frames (2048: 4x fewer updates, slower per frame)
   epochs: 10               # [n_epochs]
   minibatch_size: 64       # [batch_size]
   lr: 3.0e-4               # [learning_rate]
@@ -28,5 +29,5 @@ ppo:
   end_at_touch: true
   stagger_start: false
   hidden: [64, 64]
-  checkpoint_every: 5      # iterations (rollouts of 32768 frames at the defaults)
+  checkpoint_every: 20     # iterations (rollouts of 8192 frames at the defaults)
   snapshots: [1000000, 3000000]

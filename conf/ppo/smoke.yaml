@@ -1,7 +1,7 @@
 # @package _global_
 # About a minute on a 2-core laptop: for the README and the tests. Eager physics (no compile wait).
 defaults:
-  - default@ppo
+  - torchrl@ppo
 num_envs: 8
 ppo:
   total_frames: 192

@@ -77,7 +77,7 @@ class PPOConfig:
     hidden: tuple[int, ...] = (64, 64)
     obs_norm: str = "diag"
     """Observation normaliser (networks.RunningNorm): `diag` or `whiten`. The dataclass default is what
-    checkpoints written before this setting existed used; conf/ppo/default.yaml sets the recipe's choice."""
+    checkpoints written before this setting existed used; conf/ppo/torchrl.yaml sets the recipe's choice."""
     checkpoint_every: int = 10
     snapshots: tuple[int, ...] = ()
     """Frame counts at which a copy of the checkpoint is kept as snapshots/checkpoint_<frames>.pt (the first

@@ -32,7 +32,7 @@ def explicit_overrides() -> dict[str, str]:
 
 
 TRAINERS = ("torchrl", "sb3")
-"""ppo.trainer values: our TorchRL PPO (conf/ppo/default.yaml) or Stable-Baselines3's (conf/ppo/sb3.yaml)."""
+"""ppo.trainer values: our TorchRL PPO (conf/ppo/torchrl.yaml) or Stable-Baselines3's (conf/ppo/sb3.yaml)."""
 
 
 def make_trainer(cfg: dict, run_dir: Path, resume: dict | None = None):

@@ -1,6 +1,6 @@
-"""PPO by Stable-Baselines3 (`train.py ppo=sb3`): the paper's library at its documented defaults, in our run folder.
+"""PPO by Stable-Baselines3 (`train.py ppo=sb3`, the default recipe): the paper's library, in our run folder.
 
-The run trains SB3's `PPO("MlpPolicy")` (separate 2x64 tanh actor and critic, a diagonal Gaussian with a
+The run trains SB3's `PPO("MlpPolicy")` (conf/ppo/sb3.yaml: SB3's documented defaults but n_steps 512; separate 2x64 tanh actor and critic, a diagonal Gaussian with a
 state-independent log std, actions clipped to the controller's box) on the batched snake through
 `spikingsoft.sb3.SnakeVecEnv`, under `VecMonitor` and `VecNormalize` (running observation mean/std, clipped to
 ±`clip_obs`; rewards divided by the running std of the discounted return). One iteration = one SB3 rollout of
@@ -49,7 +49,7 @@ class SB3Config:
 
     trainer: str = TRAINER
     total_frames: int = 10_000_000
-    steps_per_env: int = 2048      # [n_steps] rollout length per snake
+    steps_per_env: int = 512       # [n_steps] rollout length per snake (SB3's default: 2048)
     epochs: int = 10               # [n_epochs]
     minibatch_size: int = 64       # [batch_size]
     lr: float = 3e-4               # [learning_rate]
@@ -72,7 +72,7 @@ class SB3Config:
     end_at_touch: bool = True
     stagger_start: bool = False
     hidden: tuple[int, ...] = (64, 64)
-    checkpoint_every: int = 5      # iterations (rollouts)
+    checkpoint_every: int = 20     # iterations (rollouts)
     snapshots: tuple[int, ...] = ()
 
     @classmethod

@@ -1,4 +1,5 @@
-# PPO (Section III: separate 2x64 MLP actor and critic, 1e7 env steps).
+# `ppo=torchrl`: our TorchRL PPO (Section III: separate 2x64 MLP actor and critic, 1e7 env steps); the default
+# recipe until 2026-12-16, which made results/table1 and results/table2 (dts 3x3 56.7-59.9% at 1e7 frames).
 total_frames: 10000000   # env steps over all snakes
 steps_per_env: 16        # rollout length per iteration: frames_per_batch = num_envs * steps_per_env
 time_limit: 25.0         # training episode length, s (evaluation uses env.time_limit = 50 s)
