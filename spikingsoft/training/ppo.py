@@ -86,22 +86,11 @@ class PPOConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "PPOConfig":
         c = from_dict(cls, d, "ppo")
-        for k in ("total_frames", "steps_per_env", "epochs", "minibatch_size", "checkpoint_every"):
-            whole_number(getattr(c, k), f"ppo.{k}", 1)
-        for k in ("lr", "time_limit", "reward_scale", "clip_epsilon", "max_grad_norm"):
-            if not getattr(c, k) > 0:
-                raise ConfigError(f"ppo.{k}={getattr(c, k)!r} is not valid: it must be positive.")
-        for k in ("entropy_coeff", "critic_coeff"):
-            if not getattr(c, k) >= 0:
-                raise ConfigError(f"ppo.{k}={getattr(c, k)!r} is not valid: it must be >= 0.")
-        if not 0 < c.gamma <= 1:
-            raise ConfigError(f"ppo.gamma={c.gamma} is not valid: it must lie in (0, 1].")
-        if not 0 <= c.lmbda <= 1:
-            raise ConfigError(f"ppo.lmbda={c.lmbda} is not valid: it must lie in [0, 1].")
+        check_settings(c, whole=("total_frames", "steps_per_env", "epochs", "minibatch_size", "checkpoint_every"),
+                       positive=("lr", "time_limit", "reward_scale", "clip_epsilon", "max_grad_norm"),
+                       nonnegative=("entropy_coeff", "critic_coeff"), schedules=LR_SCHEDULES)
         if c.obs_norm not in OBS_NORMS:
             raise ConfigError(f"ppo.obs_norm={c.obs_norm!r} is not valid; accepted: {', '.join(OBS_NORMS)}.")
-        if c.lr_schedule not in LR_SCHEDULES:
-            raise ConfigError(f"ppo.lr_schedule={c.lr_schedule!r} is not valid; accepted: {', '.join(LR_SCHEDULES)}.")
         if not 0 < c.lr_min <= c.lr_max:
             raise ConfigError(f"ppo.lr_min={c.lr_min} and ppo.lr_max={c.lr_max} are not valid: they need "
                               "0 < lr_min <= lr_max.")
@@ -110,11 +99,31 @@ class PPOConfig:
         if c.loss_critic_type not in CRITIC_LOSSES:
             raise ConfigError(f"ppo.loss_critic_type={c.loss_critic_type!r} is not valid; accepted: "
                               f"{', '.join(CRITIC_LOSSES)}.")
-        for f in c.snapshots:
-            whole_number(f, "ppo.snapshots", 1)
-        if not (c.hidden and all(h >= 1 for h in c.hidden)):
-            raise ConfigError(f"ppo.hidden={list(c.hidden)} is not valid: it needs one or more layer widths >= 1.")
         return c
+
+
+def check_settings(c, whole: tuple[str, ...], positive: tuple[str, ...], nonnegative: tuple[str, ...],
+                   schedules: tuple[str, ...], where: str = "") -> None:
+    """The checks both recipes' settings share (PPOConfig, sb3_trainer.SB3Config): each refusal one sentence
+    naming the key, its value and what is accepted (`where`: appended to "is not valid", e.g. " with ppo=sb3")."""
+    for k in whole:
+        whole_number(getattr(c, k), f"ppo.{k}", 1)
+    for k in positive:
+        if not getattr(c, k) > 0:
+            raise ConfigError(f"ppo.{k}={getattr(c, k)!r} is not valid: it must be positive.")
+    for k in nonnegative:
+        if not getattr(c, k) >= 0:
+            raise ConfigError(f"ppo.{k}={getattr(c, k)!r} is not valid: it must be >= 0.")
+    if not 0 < c.gamma <= 1:
+        raise ConfigError(f"ppo.gamma={c.gamma} is not valid: it must lie in (0, 1].")
+    if not 0 <= c.lmbda <= 1:
+        raise ConfigError(f"ppo.lmbda={c.lmbda} is not valid: it must lie in [0, 1].")
+    if c.lr_schedule not in schedules:
+        raise ConfigError(f"ppo.lr_schedule={c.lr_schedule!r} is not valid{where}; accepted: {', '.join(schedules)}.")
+    for f in c.snapshots:
+        whole_number(f, "ppo.snapshots", 1)
+    if not (c.hidden and all(h >= 1 for h in c.hidden)):
+        raise ConfigError(f"ppo.hidden={list(c.hidden)} is not valid: it needs one or more layer widths >= 1.")
 
 
 class Trainer:

@@ -77,28 +77,15 @@ class SB3Config:
 
     @classmethod
     def from_dict(cls, d: dict) -> "SB3Config":
+        from .ppo import check_settings
+
         c = from_dict(cls, d, "ppo")
-        for k in ("total_frames", "steps_per_env", "epochs", "minibatch_size", "checkpoint_every"):
-            whole_number(getattr(c, k), f"ppo.{k}", 1)
-        for k in ("lr", "time_limit", "clip_epsilon", "max_grad_norm", "clip_obs"):
-            if not getattr(c, k) > 0:
-                raise ConfigError(f"ppo.{k}={getattr(c, k)!r} is not valid: it must be positive.")
-        for k in ("entropy_coeff", "critic_coeff", "lr_min"):
-            if not getattr(c, k) >= 0:
-                raise ConfigError(f"ppo.{k}={getattr(c, k)!r} is not valid: it must be >= 0.")
+        check_settings(c, whole=("total_frames", "steps_per_env", "epochs", "minibatch_size", "checkpoint_every"),
+                       positive=("lr", "time_limit", "clip_epsilon", "max_grad_norm", "clip_obs"),
+                       nonnegative=("entropy_coeff", "critic_coeff", "lr_min"), schedules=LR_SCHEDULES,
+                       where=" with ppo=sb3")
         if c.target_kl is not None and not (isinstance(c.target_kl, (int, float)) and c.target_kl > 0):
             raise ConfigError(f"ppo.target_kl={c.target_kl!r} is not valid: it must be a positive number or null.")
-        if not 0 < c.gamma <= 1:
-            raise ConfigError(f"ppo.gamma={c.gamma} is not valid: it must lie in (0, 1].")
-        if not 0 <= c.lmbda <= 1:
-            raise ConfigError(f"ppo.lmbda={c.lmbda} is not valid: it must lie in [0, 1].")
-        if c.lr_schedule not in LR_SCHEDULES:
-            raise ConfigError(f"ppo.lr_schedule={c.lr_schedule!r} is not valid with ppo=sb3; accepted: "
-                              f"{', '.join(LR_SCHEDULES)}.")
-        for f in c.snapshots:
-            whole_number(f, "ppo.snapshots", 1)
-        if not (c.hidden and all(h >= 1 for h in c.hidden)):
-            raise ConfigError(f"ppo.hidden={list(c.hidden)} is not valid: it needs one or more layer widths >= 1.")
         return c
 
 
