@@ -4,3 +4,4 @@ defaults:
   - _self_
 
 steps: 4
+threads: auto        # (the training recipe ppo=sb3 sets 1)

@@ -5,6 +5,7 @@
 # 70.4% at 5e6 frames, see results/sb3/ (SB3's n_steps 2048: 41.2% at 5.2e6, 72.2% at 1e7; ours, ppo=torchrl,
 # 57.8% at 5e6). Keys shared with conf/ppo/torchrl.yaml mean the same; SB3's own names in brackets.
 num_envs: 16               # snakes stepped together (SB3's n_envs)
+threads: 1                 # SB3's minibatch-64 updates ran 2x slower on 2 threads (1,060 vs 2,100 frames/s here)
 ppo:
   trainer: sb3
   total_frames: 10000000
