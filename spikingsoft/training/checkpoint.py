@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import torch
 
@@ -19,13 +19,19 @@ REQUIRED = ("identity", "config", "actor")
 
 def save_atomic(obj: Any, path: str | Path) -> Path:
     """torch.save to a temp file in the same folder, fsync, then rename over `path`: never a half-written file."""
+    return write_atomic(path, lambda tmp: torch.save(obj, tmp))
+
+
+def write_atomic(path: str | Path, write: Callable[[str], Any]) -> Path:
+    """`write(temp_path)` (any writer that takes a file name, e.g. SB3's model.save), fsync, then rename the temp
+    file, in the same folder, over `path`; a failed write leaves `path` as it was and no temp file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
+        write(tmp)
+        with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
@@ -35,9 +41,10 @@ def save_atomic(obj: Any, path: str | Path) -> Path:
 
 
 def remove_stale_temps(folder: str | Path) -> int:
-    """Delete temp files a killed writer left behind (the real checkpoint is never touched); returns the count."""
+    """Delete the temp files a killed `write_atomic` left behind (`.<name>.<random>.tmp`: the real files are never
+    touched); returns the count."""
     n = 0
-    for f in Path(folder).glob(f".{FILENAME}.*.tmp"):
+    for f in Path(folder).glob(".*.tmp"):
         f.unlink(missing_ok=True)
         n += 1
     return n

@@ -77,7 +77,8 @@ def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
             run_cfg["ppo"]["total_frames"] = c["ppo"]["total_frames"]
         run_dir = Path(ck["path"]).parent
         ckpt_io.remove_stale_temps(run_dir)
-        set_threads(run_cfg | {"threads": c.get("threads", "auto")})
+        # threads: this command's if given, else the run's own (not the default recipe's: ppo=sb3 sets 1)
+        set_threads(run_cfg | ({"threads": c["threads"]} if "threads" in over else {}))
         trainer = make_trainer(run_cfg, run_dir, resume=ck)
         print(f"resuming {run_dir} at iteration {trainer.iteration} ({trainer.frames} frames)")
     else:

@@ -18,7 +18,6 @@ the exported checkpoint last, every `checkpoint_every` iterations and at the end
 from __future__ import annotations
 
 import logging
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -89,14 +88,6 @@ class SB3Config:
         return c
 
 
-def _require_sb3():
-    try:
-        import stable_baselines3  # noqa: F401
-    except ImportError:
-        raise ConfigError("ppo=sb3 needs Stable-Baselines3, which is not installed; install it with "
-                          "pip install -e '.[sb3]'.") from None
-
-
 class LinearLR:
     """SB3 learning-rate schedule: progress_remaining (1 -> 0 over the run) -> max(lr_min, lr · progress)."""
 
@@ -111,7 +102,6 @@ class SB3Trainer:
     """Builds SB3's PPO from a resolved config dict and trains into `run_dir` (module docstring for the files)."""
 
     def __init__(self, cfg: dict, run_dir: str | Path, resume: dict | None = None):
-        _require_sb3()
         from stable_baselines3 import PPO
         from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
@@ -162,11 +152,8 @@ class SB3Trainer:
         from ..sb3_policy import export_checkpoint
 
         if path is None:
-            for name, write in ((MODEL, self.model.save), (NORM, self.env.save)):
-                final = self.run_dir / name
-                tmp = final.with_name(f".{final.stem}.tmp{final.suffix}")
-                write(str(tmp))
-                os.replace(tmp, final)
+            ckpt_io.write_atomic(self.run_dir / MODEL, self.model.save)
+            ckpt_io.write_atomic(self.run_dir / NORM, self.env.save)
         extra = {"iteration": self.iteration, "trainer": TRAINER,
                  "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(),
                          "task": self.task.generator.get_state()}}
