@@ -63,6 +63,15 @@ def test_run_folder_checkpoint_logs_snapshots_and_resume(tmp_path):
     assert [i for i, _ in read_scalars(tmp_path)["frames"]] == [1, 2, 3, 4, 5]
 
 
+def test_log_std_init_sets_the_gaussians_initial_std_and_is_exported(tmp_path):
+    t = make_trainer(tiny_cfg(total=12, log_std_init=-1.0), tmp_path)
+    assert torch.allclose(t.model.policy.log_std.detach(), torch.full((6,), -1.0))
+    t.train(progress=False)
+    ck = ckpt_io.load(tmp_path)
+    exported = ck["actor"]["log_std"]  # one update of 12 frames moves it a little, not back to SB3's 0
+    assert torch.allclose(exported, t.model.policy.log_std.detach()) and (exported < -0.9).all()
+
+
 def test_linear_schedule_reaches_lr_min():
     from spikingsoft.training.sb3_trainer import LinearLR
 
@@ -92,6 +101,7 @@ def test_sb3_is_the_default_recipe_and_torchrl_a_choice():
     ({"minibatch_size": 0}, "ppo.minibatch_size=0 is not valid: it must be a whole number >= 1."),
     ({"trainer": "jax"}, "ppo.trainer='jax' is not valid; accepted: torchrl, sb3."),
     ({"target_kl": -0.01}, "ppo.target_kl=-0.01 is not valid: it must be a positive number or null."),
+    ({"log_std_init": 9}, "ppo.log_std_init=9 is not valid: it must be a number in [-5, 5]"),
 ])
 def test_config_errors_are_one_sentence(tmp_path, patch, needle):
     with pytest.raises(ConfigError) as e:

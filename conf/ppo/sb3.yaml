@@ -30,5 +30,6 @@ ppo:
   end_at_touch: true
   stagger_start: false
   hidden: [64, 64]
+  log_std_init: 0.0        # [policy_kwargs.log_std_init] initial log std of the Gaussian, in action units
   checkpoint_every: 20     # iterations (rollouts of 8192 frames at the defaults)
   snapshots: [1000000, 3000000]

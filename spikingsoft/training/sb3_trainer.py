@@ -71,6 +71,8 @@ class SB3Config:
     end_at_touch: bool = True
     stagger_start: bool = False
     hidden: tuple[int, ...] = (64, 64)
+    log_std_init: float = 0.0
+    """[policy_kwargs.log_std_init] the Gaussian's initial log std, in the controller's action units (learned after)."""
     checkpoint_every: int = 20     # iterations (rollouts)
     snapshots: tuple[int, ...] = ()
 
@@ -85,6 +87,10 @@ class SB3Config:
                        where=" with ppo=sb3")
         if c.target_kl is not None and not (isinstance(c.target_kl, (int, float)) and c.target_kl > 0):
             raise ConfigError(f"ppo.target_kl={c.target_kl!r} is not valid: it must be a positive number or null.")
+        if not (isinstance(c.log_std_init, (int, float)) and not isinstance(c.log_std_init, bool)
+                and -5.0 <= c.log_std_init <= 5.0):
+            raise ConfigError(f"ppo.log_std_init={c.log_std_init!r} is not valid: it must be a number in [-5, 5] "
+                              "(the natural log of the initial action std).")
         return c
 
 
@@ -141,7 +147,7 @@ class SB3Trainer:
                 ent_coef=p.entropy_coeff, vf_coef=p.critic_coeff, max_grad_norm=p.max_grad_norm,
                 normalize_advantage=p.normalize_advantage, target_kl=p.target_kl, seed=self.seed, device="cpu", verbose=0,
                 policy_kwargs={"net_arch": {"pi": list(p.hidden), "vf": list(p.hidden)},
-                               "activation_fn": torch.nn.Tanh},
+                               "activation_fn": torch.nn.Tanh, "log_std_init": float(p.log_std_init)},
             )
         self.frames = int(self.model.num_timesteps)
         self.iteration = self.frames // self.frames_per_batch
