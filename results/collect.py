@@ -5,13 +5,15 @@
 For each run: results/<table>/runs/<NAME>/ gets checkpoint.pt (and a `ppo=sb3` run's sb3_model.zip and
 vecnormalize.pkl, so `train.py resume=` continues it), logs/csv/scalars/*.csv, training_curves.png and
 metrics.json (that run's entry of EVAL_DIR/metrics.json, which evaluate.py wrote for all of them together, plus
-the run's frames and training wall time from its CSV logs). EVAL_DIR's table.md, metrics.json and episodes CSVs are
+the frames of its checkpoint, which evaluate.py played, and the training wall time from its CSV logs). EVAL_DIR's table.md, metrics.json and episodes CSVs are
 copied to results/<table>/evaluation/.
 """
 
 import json
 import shutil
 import sys
+
+import torch
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -38,7 +40,7 @@ def main(argv: list[str]) -> None:
                 shutil.copy(src / extra, dst / extra)
         s = read_scalars(src)
         entry = dict(by_ckpt.get(str(src), {}))
-        entry["frames"] = int(s["frames"][-1][1]) if s.get("frames") else None
+        entry["frames"] = int(torch.load(src / "checkpoint.pt", weights_only=False, map_location="cpu")["frames"])
         entry["training_seconds"] = sum(v for _, v in s.get("collect_s", [])) + sum(v for _, v in s.get("update_s", []))
         (dst / "metrics.json").write_text(json.dumps(entry, indent=2) + "\n")
         print(f"{name}: {entry['frames']} frames, {entry['training_seconds'] / 60:.0f} min, "

@@ -145,4 +145,7 @@ if __name__ == "__main__":
     ap.add_argument("evaluation", help="the metrics.json of its 1000-episode evaluation")
     ap.add_argument("--command", required=True, help="the command that trained it")
     a = ap.parse_args()
-    print(add(a.name, a.run, a.evaluation, a.command))
+    try:
+        print(add(a.name, a.run, a.evaluation, a.command))
+    except ConfigError as e:  # a user's mistake: its sentence, no traceback
+        raise SystemExit(f"error: {e}") from None

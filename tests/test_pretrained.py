@@ -83,3 +83,13 @@ def test_shipped_policy_evaluates_like_its_index_says(name, tmp_path):
     # the outcome of each of these episodes, as committed (a different CPU's round-off may flip a close call)
     assert sum(a == b for a, b in zip(got, entry["first_episodes"])) >= n - 1, (got, entry["first_episodes"])
     assert m["episodes"] == n
+
+
+def test_shipping_with_a_many_run_evaluation_is_one_sentence(tmp_path):
+    ev = tmp_path / "metrics.json"
+    ev.write_text(json.dumps({"runs": [{"metrics": {}}, {"metrics": {}}]}))
+    r = subprocess.run([sys.executable, "-m", "spikingsoft.pretrained", "x", "pretrained/dts_3x3", str(ev),
+                        "--command", "c"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    assert r.stderr.strip() == f"error: {ev} holds 2 runs; give the metrics.json of this run's evaluation."
+    assert not (ROOT / "pretrained" / "x").exists()

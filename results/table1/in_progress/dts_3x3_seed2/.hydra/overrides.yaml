@@ -1,0 +1,3 @@
+- controller=dts
+- snake=3x3
+- seed=2

@@ -1,0 +1,54 @@
+"""The committed results (results/table*/): every run's checkpoint loads, and replays the first episodes of its
+committed 1000-target evaluation with the outcomes its episodes CSV records."""
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from spikingsoft.config import build_task
+from spikingsoft.evaluation import checkpoint_policy, evaluation_targets, run_episodes
+from spikingsoft.training import checkpoint as ckpt_io
+
+ROOT = Path(__file__).resolve().parent.parent
+EPISODES, EVAL_SEED, LIMIT = 4, 2024, 50.0  # the protocol's targets and time limit (conf/evaluate.yaml)
+RUNS = sorted(p.parent for p in ROOT.glob("results/table*/**/runs/*/checkpoint.pt"))
+
+
+def committed_episodes(run: Path) -> tuple[dict, list[dict]]:
+    """The run's metrics.json entry and the rows of its episodes CSV in the table's evaluation/ folder."""
+    entry = json.loads((run / "metrics.json").read_text())
+    table = run.parent.parent
+    rows = list(csv.DictReader((table / "evaluation" / f"episodes_{entry['label']}.csv").open()))
+    return entry, rows
+
+
+def test_the_tables_have_runs():
+    names = {p.relative_to(ROOT).as_posix() for p in RUNS}
+    assert "results/table1/runs/dts_3x3_seed0" in names and "results/table1/runs/torque_3x3_seed0" in names
+
+
+@pytest.mark.parametrize("run", RUNS, ids=lambda p: p.relative_to(ROOT / "results").as_posix())
+def test_committed_run_replays_its_evaluation(run):
+    ck = ckpt_io.load(run)
+    entry, rows = committed_episodes(run)
+    assert len(rows) == entry["metrics"]["episodes"] == 1000
+    assert entry["frames"] == ck["frames"], "metrics.json and checkpoint.pt are of the same training"
+    assert sum(int(r["success"]) for r in rows) / 1000 == pytest.approx(entry["metrics"]["success_rate"])
+    cfg = ck["config"]
+    cfg = {**cfg, "env": {**cfg.get("env", {}), "time_limit": LIMIT}, "device": "cpu"}
+    task = build_task(cfg, num_envs=EPISODES, seed=EVAL_SEED)
+    targets = evaluation_targets(1000, EVAL_SEED, task.cfg.target_center, task.cfg.target_radius)[:, :EPISODES]
+    for r, (x, y) in zip(rows, targets.T.tolist()):
+        assert (float(r["target_x"]), float(r["target_y"])) == pytest.approx((x, y))
+    torch.manual_seed(0)
+    eps = run_episodes(task, checkpoint_policy(task, ck), targets)
+    want = [int(r["success"]) for r in rows[:EPISODES]]
+    got = [int(s) for s in eps.success.tolist()]
+    # the committed outcomes (another CPU's round-off may flip one close call)
+    assert sum(a == b for a, b in zip(got, want)) >= EPISODES - 1, (got, want)
+    for g, w, t_got, r in zip(got, want, eps.game_time.tolist(), rows):
+        if g and w:
+            assert t_got == pytest.approx(float(r["game_time"]), abs=0.5)
