@@ -1,0 +1,2 @@
+- controller=torque
+- seed=1
