@@ -12,11 +12,10 @@ copied to results/<table>/evaluation/.
 import json
 import shutil
 import sys
-
-import torch
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from spikingsoft.training import checkpoint as ckpt_io  # noqa: E402
 from spikingsoft.training.logs import read_scalars  # noqa: E402
 
 
@@ -40,7 +39,7 @@ def main(argv: list[str]) -> None:
                 shutil.copy(src / extra, dst / extra)
         s = read_scalars(src)
         entry = dict(by_ckpt.get(str(src), {}))
-        entry["frames"] = int(torch.load(src / "checkpoint.pt", weights_only=False, map_location="cpu")["frames"])
+        entry["frames"] = int(ckpt_io.load(src)["frames"])
         entry["training_seconds"] = sum(v for _, v in s.get("collect_s", [])) + sum(v for _, v in s.get("update_s", []))
         (dst / "metrics.json").write_text(json.dumps(entry, indent=2) + "\n")
         print(f"{name}: {entry['frames']} frames, {entry['training_seconds'] / 60:.0f} min, "
