@@ -9,7 +9,9 @@ SB3's conventions: `step` returns (obs (num_envs, obs_dim) float32, rewards (num
 bool, infos: a list of num_envs dicts); a finished snake restarts within the step that ended it, its last
 observation in `infos[i]["terminal_observation"]` and `infos[i]["TimeLimit.truncated"]` True when the time limit
 (not a touch or a destruction) ended it. Each info also holds head_distance, silence, reached, destroyed and
-game_time. `seed(s)` picks the targets of the next reset. Works under `VecNormalize`, `VecMonitor` and the other
+game_time. `bootstrap_touch=True` marks a touch like a time-out (`TimeLimit.truncated` True), so that SB3
+bootstraps the touching step's return from the value of its last observation instead of ending it at 0 (a
+destruction still ends at 0). `seed(s)` picks the targets of the next reset. Works under `VecNormalize`, `VecMonitor` and the other
 VecEnv wrappers. Keyword arguments as `spikingsoft.gym_env.make_task` (controller_params, snake_params,
 env_params, dtype, device, compile). Needs the `sb3` extra (`pip install -e '.[sb3]'`).
 """
@@ -34,8 +36,10 @@ class SnakeVecEnv(VecEnv):
     """`num_envs` snakes as one SB3 VecEnv (module docstring for the step contract)."""
 
     def __init__(self, num_envs: int = 16, controller: str = "dts", snake: str = "3x3", seed: int = 0, *,
-                 task: TargetReaching | None = None, **task_kw: Any):
-        """`task`: an already built task (e.g. `config.build_task(run_cfg)`), used instead of the other arguments."""
+                 task: TargetReaching | None = None, bootstrap_touch: bool = False, **task_kw: Any):
+        """`task`: an already built task (e.g. `config.build_task(run_cfg)`), used instead of the other arguments.
+        `bootstrap_touch`: report a touch as a time-out to SB3 (module docstring)."""
+        self.bootstrap_touch = bool(bootstrap_touch)
         self.task = make_task(num_envs, controller, snake, seed, **task_kw) if task is None else task
         self.render_mode = None
         obs_space, act_space = spaces(self.task)
@@ -63,7 +67,8 @@ class SnakeVecEnv(VecEnv):
         if done.any():
             for i in np.flatnonzero(done):
                 infos[i]["terminal_observation"] = obs[i].copy()
-                infos[i]["TimeLimit.truncated"] = bool(trunc[i])
+                touch = self.bootstrap_touch and bool(cols["reached"][i]) and not bool(cols["destroyed"][i])
+                infos[i]["TimeLimit.truncated"] = bool(trunc[i]) or touch
             obs = to_numpy(self.task.reset(torch.from_numpy(done)))
         return obs, to_numpy(r.reward), done, infos
 

@@ -44,6 +44,19 @@ def test_step_contract_on_time_limit_and_touch():
     assert (rew > 0).all()  # r1 = 10 for l < 0.25 beats -l^2
 
 
+def test_bootstrap_touch_reports_a_touch_as_a_time_out():
+    """bootstrap_touch: a touching snake ends with TimeLimit.truncated True (SB3 then adds gamma * V(terminal obs));
+    a snake far from its target goes on."""
+    env = SnakeVecEnv(2, controller="torque", env_params=SHORT, bootstrap_touch=True)
+    env.reset()
+    targets = torch.tensor([[0.0, 5.0], [0.0, 5.0]], dtype=env.task.dtype)  # (2, k): snake 0's under its head
+    env.task.reset(targets=targets)
+    _, rew, dones, infos = env.step(np.full((2, 3), 0.1, dtype=np.float32))
+    assert dones.tolist() == [True, False] and rew[0] > 0
+    assert infos[0]["reached"] and not infos[0]["destroyed"] and infos[0]["TimeLimit.truncated"] is True
+    assert "TimeLimit.truncated" not in infos[1]
+
+
 def test_seed_picks_the_targets():
     a, b, c = (SnakeVecEnv(4, controller="cpg", env_params=SHORT) for _ in range(3))
     a.seed(5), b.seed(5), c.seed(6)

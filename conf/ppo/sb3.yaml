@@ -28,6 +28,7 @@ ppo:
   clip_obs: 10.0
   time_limit: 50.0         # training episode length, s
   end_at_touch: true
+  bootstrap_touch: false   # true: a touch ends the episode but its return is bootstrapped from V (as a time-out)
   stagger_start: false
   hidden: [64, 64]
   log_std_init: 0.0        # [policy_kwargs.log_std_init] initial log std of the Gaussian, in action units

@@ -69,6 +69,9 @@ class SB3Config:
     clip_obs: float = 10.0
     time_limit: float = 50.0       # training episode length, s
     end_at_touch: bool = True
+    bootstrap_touch: bool = False
+    """A touch ends the training episode, but its return is bootstrapped from the value of the touching state, as
+    for a time-out, instead of ending at 0 (`spikingsoft.sb3.SnakeVecEnv`); a destruction still ends at 0."""
     stagger_start: bool = False
     hidden: tuple[int, ...] = (64, 64)
     log_std_init: float = 0.0
@@ -120,7 +123,7 @@ class SB3Trainer:
         torch.manual_seed(self.seed)
         self.task = build_task(self.cfg, time_limit=self.ppo.time_limit, end_at_touch=self.ppo.end_at_touch,
                                stagger_start=self.ppo.stagger_start)
-        monitor = VecMonitor(SnakeVecEnv(task=self.task))
+        monitor = VecMonitor(SnakeVecEnv(task=self.task, bootstrap_touch=self.ppo.bootstrap_touch))
         self.frames_per_batch = self.task.num_envs * self.ppo.steps_per_env
         lr = LinearLR(self.ppo.lr, self.ppo.lr_min, self.ppo.lr_schedule == "linear")
         p = self.ppo
