@@ -82,6 +82,34 @@ def _trainer(ck: dict) -> str:
     return "Stable-Baselines3 PPO" if ck.get("policy_format") == "sb3" else "train.py"
 
 
+def _evaluation_of(src: Path, ck: dict, evaluation: Path) -> dict:
+    """The metrics of checkpoint `src` in `evaluation`: evaluate.py's metrics.json (its one run, or the run whose
+    checkpoint is `src`) or a results run's metrics.json (results/collect.py: one run's entry). ConfigError when
+    the file is not such a file, or is the evaluation of another checkpoint (other frames)."""
+    import json
+
+    try:
+        summary = json.loads(evaluation.read_text())
+    except (OSError, ValueError) as e:
+        raise ConfigError(f"cannot read the evaluation {str(evaluation)!r} ({e}); give the metrics.json evaluate.py "
+                          "wrote for this run.") from None
+    entries = summary.get("runs", [summary]) if isinstance(summary, dict) else []
+    entries = [e for e in entries if isinstance(e, dict) and isinstance(e.get("metrics"), dict)]
+    if not entries:
+        raise ConfigError(f"{evaluation} holds no run's metrics; give the metrics.json evaluate.py wrote for this run.")
+    if len(entries) > 1:
+        same = lambda c: src.resolve() in (Path(c).resolve(), (Path(c) / ckpt_io.FILENAME).resolve())  # noqa: E731
+        mine = [e for e in entries if e.get("checkpoint") and same(e["checkpoint"])]
+        if len(mine) != 1:
+            raise ConfigError(f"{evaluation} holds {len(entries)} runs; give the metrics.json of this run's evaluation.")
+        entries = mine
+    e = entries[0]
+    if "frames" in e and int(e["frames"]) != int(ck["frames"]):
+        raise ConfigError(f"{evaluation} is the evaluation of a checkpoint at {int(e['frames'])} frames, not of "
+                          f"{src} ({int(ck['frames'])} frames).")
+    return e["metrics"]
+
+
 def add(name: str, run: str | Path, evaluation: str | Path, command: str) -> dict:
     """Ship `run`'s checkpoint as pretrained/<name>/checkpoint.pt with its 1000-target evaluation
     (`evaluation`: the metrics.json evaluate.py wrote for it) and the training command, then rewrite the index.
@@ -96,11 +124,7 @@ def add(name: str, run: str | Path, evaluation: str | Path, command: str) -> dic
 
     src = ckpt_io.resolve(run)
     ck = ckpt_io.load(src)
-    summary = json.loads(Path(evaluation).read_text())
-    runs = summary["runs"]
-    if len(runs) != 1:
-        raise ConfigError(f"{evaluation} holds {len(runs)} runs; give the metrics.json of this run's evaluation.")
-    m = runs[0]["metrics"]
+    m = _evaluation_of(src, ck, Path(evaluation))
     dst = PRETRAINED / name / ckpt_io.FILENAME
     dst.parent.mkdir(parents=True, exist_ok=True)
     shutil.copy(src, dst)

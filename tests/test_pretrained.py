@@ -93,3 +93,16 @@ def test_shipping_with_a_many_run_evaluation_is_one_sentence(tmp_path):
     assert r.returncode != 0 and "Traceback" not in r.stderr
     assert r.stderr.strip() == f"error: {ev} holds 2 runs; give the metrics.json of this run's evaluation."
     assert not (ROOT / "pretrained" / "x").exists()
+
+
+def test_shipping_refuses_the_evaluation_of_another_checkpoint(tmp_path):
+    """A results run's metrics.json (one entry, with frames) is accepted only for the checkpoint it evaluated."""
+    ev = tmp_path / "metrics.json"
+    ev.write_text(json.dumps({"label": "x", "metrics": {"success_rate": 0.5}, "frames": 123}))
+    r = subprocess.run([sys.executable, "-m", "spikingsoft.pretrained", "x", "pretrained/dts_3x3", str(ev),
+                        "--command", "c"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    frames = torch.load(PRETRAINED / "dts_3x3" / "checkpoint.pt", weights_only=False)["frames"]
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    assert r.stderr.strip() == (f"error: {ev} is the evaluation of a checkpoint at 123 frames, not of "
+                                f"pretrained/dts_3x3/checkpoint.pt ({frames} frames).")
+    assert not (ROOT / "pretrained" / "x").exists()

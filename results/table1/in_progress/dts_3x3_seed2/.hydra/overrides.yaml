@@ -1,3 +1,0 @@
-- controller=dts
-- snake=3x3
-- seed=2
