@@ -161,7 +161,7 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
         if any(r["label"] == label for r in runs):
             label = f"{label}_{i}"
         runs.append(evaluate_one(rc, c, None if c["policy"] == "random" else ck, label, out_dir)
-                    | {"checkpoint": str(p)})
+                    | {"checkpoint": str(p), "frames": int(ck.get("frames", 0))})
     # group seeds of one method / snake size
     groups: dict[tuple, list[dict]] = {}
     for r in runs:

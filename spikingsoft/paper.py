@@ -2,9 +2,15 @@
 
     python -m spikingsoft.paper table1 EVAL/metrics.json [EVAL2/metrics.json ...] [--out results/table1/table.md]
     python -m spikingsoft.paper table2 EVAL/metrics.json [...] [--out results/table2/table.md]
+    python -m spikingsoft.paper curve EVAL/metrics.json [...] [--out RUN/success_vs_frames.csv]
 
 Each metrics.json is what `evaluate.py` wrote (its `table` rows: one per method or snake size, mean ± std across
 seeds). Rows are matched to the paper's by label; a paper row we have not run shows "not run".
+
+`curve` is success against training frames: evaluate a run's snapshots and final checkpoint in one call
+(`evaluate.py "checkpoint=[RUN/snapshots/checkpoint_1007616.pt,...,RUN]" episodes=1000`), then list each
+(controller, snake, seed)'s checkpoints by frames; `--out` writes the CSV (run, frames, success_rate,
+game_time_mean).
 """
 
 from __future__ import annotations
@@ -74,19 +80,40 @@ def compare(which: str, metrics_files: list[str | Path]) -> str:
                               "else over episodes. The paper's ± is across its five seeds.\n"
 
 
+def curve(metrics_files: list[str | Path]) -> tuple[str, str]:
+    """(markdown, csv): every evaluated checkpoint's success and game time by run (controller_snake_seedS) and
+    frames, from evaluate.py's per-checkpoint entries (`runs`, which hold the checkpoint's frames)."""
+    rows = []
+    for f in metrics_files:
+        for r in json.loads(Path(f).read_text())["runs"]:
+            if "frames" not in r:
+                raise SystemExit(f"error: {f} has a run without frames ({r.get('label')!r}): evaluate checkpoints "
+                                 "with this version of evaluate.py, which records them.")
+            run = f"{r['controller']}_{r['snake']}_seed{r['seed']}" + ("_sampled" if r["policy"] == "sampled" else "")
+            rows.append((run, int(r["frames"]), r["metrics"]["success_rate"], r["metrics"]["game_time_mean"]))
+    rows.sort()
+    md = ["| run | frames | success | game time (s) |", "|---|---|---|---|"]
+    md += [f"| {run} | {fr:.2e} | {sr:.1%} | {gt:.1f} |" for run, fr, sr, gt in rows]
+    csv = "run,frames,success_rate,game_time_mean\n" + "".join(f"{run},{fr},{sr:.3f},{gt:.1f}\n" for run, fr, sr, gt in rows)
+    return "\n".join(md) + "\n", csv
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m spikingsoft.paper", description=__doc__.splitlines()[0])
-    ap.add_argument("which", choices=sorted(PAPER))
+    ap.add_argument("which", choices=sorted(PAPER) + ["curve"])
     ap.add_argument("metrics", nargs="+", help="metrics.json files written by evaluate.py")
     ap.add_argument("--out", help="write the table here too")
     a = ap.parse_args(argv)
     for f in a.metrics:
         if not Path(f).is_file():
             raise SystemExit(f"error: {f!r} is not a file: give the metrics.json files evaluate.py wrote.")
-    md = compare(a.which, a.metrics)
+    if a.which == "curve":
+        md, text = curve(a.metrics)
+    else:
+        md = text = compare(a.which, a.metrics)
     if a.out:
         Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.out).write_text(md)
+        Path(a.out).write_text(text)
     print(md)
 
 

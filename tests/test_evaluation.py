@@ -111,6 +111,7 @@ def test_evaluate_checkpoint_writes_table_metrics_and_recording(trained_run, tmp
     assert "| SpikingSoft controller with PPO |" in r.stdout
     m = json.loads((out / "metrics.json").read_text())
     assert m["runs"][0]["metrics"]["episodes"] == 3 and m["runs"][0]["controller"] == "dts"
+    assert m["runs"][0]["frames"] == torch.load(trained_run / "checkpoint.pt", weights_only=False)["frames"] == 16
     assert (out / "table.md").read_text().startswith("| Algorithm |")
     rows = (out / "episodes_dts_3x3_seed0.csv").read_text().splitlines()
     assert len(rows) == 4 and rows[0].endswith(",destroyed,closest")

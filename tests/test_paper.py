@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from spikingsoft.paper import compare, main
+from spikingsoft.paper import compare, curve, main
 
 
 def metrics_file(tmp_path, rows, name="metrics.json"):
@@ -35,3 +35,30 @@ def test_ours_stand_under_the_papers_rows(tmp_path):
 def test_missing_metrics_file_is_one_sentence(tmp_path):
     with pytest.raises(SystemExit, match="is not a file: give the metrics.json files evaluate.py wrote"):
         main(["table1", str(tmp_path / "nope.json")])
+
+
+def run_entry(seed, frames, success, game_time, policy="trained"):
+    return {"label": f"dts_3x3_seed{seed}", "controller": "dts", "snake": "3x3", "seed": seed, "policy": policy,
+            "frames": frames, "metrics": {"success_rate": success, "game_time_mean": game_time}}
+
+
+def test_curve_lists_each_runs_checkpoints_by_frames(tmp_path):
+    p = tmp_path / "metrics.json"
+    p.write_text(json.dumps({"runs": [run_entry(0, 10_002_432, 0.755, 26.52), run_entry(0, 1_007_616, 0.26, 45.5),
+                                      run_entry(1, 3_006_464, 0.531, 35.0)]}))
+    md, text = curve([p])
+    assert text.splitlines() == ["run,frames,success_rate,game_time_mean", "dts_3x3_seed0,1007616,0.260,45.5",
+                                 "dts_3x3_seed0,10002432,0.755,26.5", "dts_3x3_seed1,3006464,0.531,35.0"]
+    assert md.splitlines()[2] == "| dts_3x3_seed0 | 1.01e+06 | 26.0% | 45.5 |"
+    out = tmp_path / "run" / "success_vs_frames.csv"
+    main(["curve", str(p), "--out", str(out)])
+    assert out.read_text() == text
+
+
+def test_curve_refuses_an_evaluation_without_frames(tmp_path):
+    p = tmp_path / "metrics.json"
+    entry = run_entry(0, 1, 0.5, 20.0)
+    del entry["frames"]
+    p.write_text(json.dumps({"runs": [entry]}))
+    with pytest.raises(SystemExit, match="has a run without frames .'dts_3x3_seed0'.: evaluate checkpoints"):
+        curve([p])
