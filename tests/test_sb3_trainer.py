@@ -84,8 +84,8 @@ def test_sb3_is_the_default_recipe_and_torchrl_a_choice():
     cfg = compose_config("dts", "3x3")
     assert cfg["num_envs"] == 16 and cfg["ppo"]["trainer"] == "sb3" and cfg["threads"] == 1
     c = SB3Config.from_dict(cfg["ppo"])
-    assert (c.steps_per_env, c.minibatch_size, c.epochs, c.lr, c.entropy_coeff, c.time_limit, c.target_kl) == \
-        (512, 64, 10, 3e-4, 0.0, 50.0, None)
+    assert (c.steps_per_env, c.minibatch_size, c.epochs, c.lr, c.lr_schedule, c.lr_min, c.entropy_coeff,
+            c.time_limit, c.target_kl) == (512, 64, 10, 3e-4, "linear", 0.0, 0.0, 50.0, None)
     assert c.snapshots == (1_000_000, 3_000_000)
     assert dataclasses.replace(c, snapshots=()) == SB3Config()  # the dataclass's defaults are the config's
     torchrl = compose_config("dts", "3x3", ["ppo=torchrl"])

@@ -1,9 +1,10 @@
 # @package _global_
 # The default recipe: Stable-Baselines3's PPO (the paper's library) at its documented defaults except
-# n_steps = 512 (SB3's is 2048). MlpPolicy (2x64 tanh actor and critic, Gaussian with a state-independent log std),
-# VecNormalize on observations and rewards, 50 s training episodes. dts 3x3 seed 0 on the 1000 fixed targets:
-# 70.4% at 5e6 frames, see results/sb3/ (SB3's n_steps 2048: 41.2% at 5.2e6, 72.2% at 1e7; ours, ppo=torchrl,
-# 57.8% at 5e6). Keys shared with conf/ppo/torchrl.yaml mean the same; SB3's own names in brackets.
+# n_steps = 512 (SB3's is 2048) and a linear learning-rate schedule (3e-4 to 0 at total_frames). MlpPolicy (2x64
+# tanh actor and critic, Gaussian with a state-independent log std), VecNormalize on observations and rewards, 50 s
+# training episodes. dts 3x3 on the 1000 fixed targets at 1e7 frames: seed 0 80.5%, seed 1 69.5% (a fixed lr on
+# the same seeds: 75.5%, 64.1%; see results/sb3/ and results/table1/). Keys shared with conf/ppo/torchrl.yaml mean
+# the same; SB3's own names in brackets.
 num_envs: 16               # snakes stepped together (SB3's n_envs)
 threads: 1                 # SB3's minibatch-64 updates ran 2x slower on 2 threads (1,060 vs 2,100 frames/s here)
 ppo:
@@ -13,7 +14,7 @@ ppo:
   epochs: 10               # [n_epochs]
   minibatch_size: 64       # [batch_size]
   lr: 3.0e-4               # [learning_rate]
-  lr_schedule: fixed       # fixed or linear (to lr_min at total_frames)
+  lr_schedule: linear      # fixed or linear (to lr_min at total_frames); fixed: 5 points lower on seeds 0 and 1
   lr_min: 0.0
   gamma: 0.99
   lmbda: 0.95              # [gae_lambda]

@@ -1,6 +1,6 @@
 """PPO by Stable-Baselines3 (`train.py ppo=sb3`, the default recipe): the paper's library, in our run folder.
 
-The run trains SB3's `PPO("MlpPolicy")` (conf/ppo/sb3.yaml: SB3's documented defaults but n_steps 512; separate 2x64 tanh actor and critic, a diagonal Gaussian with a
+The run trains SB3's `PPO("MlpPolicy")` (conf/ppo/sb3.yaml: SB3's documented defaults but n_steps 512 and a linear lr schedule; separate 2x64 tanh actor and critic, a diagonal Gaussian with a
 state-independent log std, actions clipped to the controller's box) on the batched snake through
 `spikingsoft.sb3.SnakeVecEnv`, under `VecMonitor` and `VecNormalize` (running observation mean/std, clipped to
 ±`clip_obs`; rewards divided by the running std of the discounted return). One iteration = one SB3 rollout of
@@ -52,7 +52,7 @@ class SB3Config:
     epochs: int = 10               # [n_epochs]
     minibatch_size: int = 64       # [batch_size]
     lr: float = 3e-4               # [learning_rate]
-    lr_schedule: str = "fixed"
+    lr_schedule: str = "linear"
     """`fixed`, or `linear`: lr · (1 − frames / total_frames), not below lr_min (SB3's progress_remaining)."""
     lr_min: float = 0.0
     gamma: float = 0.99

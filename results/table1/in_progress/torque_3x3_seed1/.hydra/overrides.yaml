@@ -1,2 +1,0 @@
-- controller=torque
-- seed=1
