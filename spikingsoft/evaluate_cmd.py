@@ -166,6 +166,11 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
     groups: dict[tuple, list[dict]] = {}
     for r in runs:
         groups.setdefault((r["policy"], r["controller"], r["snake"]), []).append(r)
+    for key in list(groups):  # checkpoints of one seed (e.g. a run's snapshots) are not seeds: a row each
+        seeds = [m["seed"] for m in groups[key]]
+        if len(set(seeds)) < len(seeds):
+            for m in groups.pop(key):
+                groups[(*key, m["seed"], m.get("frames", 0), m["label"])] = [m]
     snakes = {k[2] for k in groups}
     controllers = {(k[0], k[1]) for k in groups}
     by = "Algorithm" if len(snakes) == 1 else ("Snake Size" if len(controllers) == 1 else "Run")
@@ -174,6 +179,8 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
         ms = [m["metrics"] for m in members]
         agg = aggregate(ms) if len(ms) > 1 else ms[0]
         label = row_label(members[0], by)
+        if len(key) > 3:
+            label += f" (seed {key[3]}, {key[4]:.2e} frames)"
         rows.append((label, agg))
         summary.append({"row": label, "policy": key[0], "controller": key[1], "snake": key[2],
                         "runs": [m["label"] for m in members], "metrics": agg})

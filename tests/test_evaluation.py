@@ -104,6 +104,17 @@ def trained_run(tmp_path_factory):
     return d
 
 
+def test_checkpoints_of_one_seed_get_a_row_each_not_a_mean(trained_run, tmp_path):
+    """A run's snapshots evaluated together are not training seeds: one row per checkpoint, no "± across seeds"."""
+    out = tmp_path / "eval"
+    r = evaluate([f"checkpoint=[{trained_run},{trained_run / 'checkpoint.pt'}]", "episodes=2", "batch=2", *FAST,
+                  f"hydra.run.dir={out}"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert [row["row"] for row in m["table"]] == ["SpikingSoft controller with PPO (seed 0, 1.60e+01 frames)"] * 2
+    assert all("seeds" not in row["metrics"] for row in m["table"])
+
+
 def test_evaluate_checkpoint_writes_table_metrics_and_recording(trained_run, tmp_path):
     out = tmp_path / "eval"
     r = evaluate([f"checkpoint={trained_run}", "episodes=3", "batch=2", "record=2", *FAST, f"hydra.run.dir={out}"])
