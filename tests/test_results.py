@@ -1,5 +1,5 @@
 """The committed results (results/table*/): every run's checkpoint loads, and replays the first episodes of its
-committed 1000-target evaluation with the outcomes its episodes CSV records."""
+committed 1000-target evaluation with the outcomes and game times its episodes CSV records."""
 
 import csv
 import json
@@ -13,7 +13,9 @@ from spikingsoft.evaluation import checkpoint_policy, evaluation_targets, run_ep
 from spikingsoft.training import checkpoint as ckpt_io
 
 ROOT = Path(__file__).resolve().parent.parent
-EPISODES, EVAL_SEED, LIMIT = 4, 2024, 50.0  # the protocol's targets and time limit (conf/evaluate.yaml)
+EPISODES, EVAL_SEED, LIMIT = 16, 2024, 50.0  # the protocol's targets and time limit (conf/evaluate.yaml)
+# 16 snakes: below the SIMD width (e.g. 4) the fused kernel rounds differently from the evaluation's batches, and the
+# chaotic rod turns that into touches seconds apart; from 16 up it replays the evaluation exactly here
 RUNS = sorted(p.parent for p in ROOT.glob("results/table*/**/runs/*/checkpoint.pt"))
 
 
@@ -47,8 +49,7 @@ def test_committed_run_replays_its_evaluation(run):
     eps = run_episodes(task, checkpoint_policy(task, ck), targets)
     want = [int(r["success"]) for r in rows[:EPISODES]]
     got = [int(s) for s in eps.success.tolist()]
-    # the committed outcomes (another CPU's round-off may flip one close call)
-    assert sum(a == b for a, b in zip(got, want)) >= EPISODES - 1, (got, want)
-    for g, w, t_got, r in zip(got, want, eps.game_time.tolist(), rows):
-        if g and w:
-            assert t_got == pytest.approx(float(r["game_time"]), abs=0.5)
+    # the committed outcomes and game times (another CPU's round-off may turn one close call another way)
+    times = [float(r["game_time"]) for r in rows[:EPISODES]]
+    agree = [a == b and (not a or abs(t - u) <= 0.5) for a, b, t, u in zip(got, want, eps.game_time.tolist(), times)]
+    assert sum(agree) >= EPISODES - 1, (got, want, eps.game_time.tolist(), times)
