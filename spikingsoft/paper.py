@@ -85,7 +85,10 @@ def curve(metrics_files: list[str | Path]) -> tuple[str, str]:
     frames, from evaluate.py's per-checkpoint entries (`runs`, which hold the checkpoint's frames)."""
     rows = []
     for f in metrics_files:
-        for r in json.loads(Path(f).read_text())["runs"]:
+        runs = json.loads(Path(f).read_text()).get("runs")
+        if not runs:
+            raise SystemExit(f"error: {f} holds no evaluated runs: give the metrics.json files evaluate.py wrote.")
+        for r in runs:
             if "frames" not in r:
                 raise SystemExit(f"error: {f} has a run without frames ({r.get('label')!r}): evaluate checkpoints "
                                  "with this version of evaluate.py, which records them.")

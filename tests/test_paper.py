@@ -62,3 +62,9 @@ def test_curve_refuses_an_evaluation_without_frames(tmp_path):
     p.write_text(json.dumps({"runs": [entry]}))
     with pytest.raises(SystemExit, match="has a run without frames .'dts_3x3_seed0'.: evaluate checkpoints"):
         curve([p])
+
+
+def test_curve_refuses_a_file_without_runs(tmp_path):
+    p = metrics_file(tmp_path, [])
+    with pytest.raises(SystemExit, match="holds no evaluated runs: give the metrics.json files evaluate.py wrote"):
+        curve([p])
