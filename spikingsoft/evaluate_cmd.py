@@ -16,7 +16,8 @@ from omegaconf import DictConfig
 from .config import build_task, device_of, set_threads, to_dict
 from .errors import ConfigError
 from .settings import whole_number
-from .evaluation import aggregate, checkpoint_policy, evaluation_targets, random_policy, run_episodes, table
+from .evaluation import (aggregate, checkpoint_policy, evaluation_targets, random_policy, run_episodes, run_label,
+                         table)
 from .training import checkpoint as ckpt_io
 
 METHOD_NAMES = {"dts": "SpikingSoft controller with PPO", "torque": "Vanilla with PPO",
@@ -155,9 +156,7 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
         ck = ckpt_io.load(p)
         rc = ck["config"]
         ident = ck["identity"]
-        label = f"{ident['controller']}_{ident['snake']}_seed{rc.get('seed', 0)}"
-        if c["policy"] == "sampled":
-            label += "_sampled"
+        label = run_label(ident["controller"], ident["snake"], rc.get("seed", 0), c["policy"])
         if any(r["label"] == label for r in runs):
             label = f"{label}_{i}"
         runs.append(evaluate_one(rc, c, None if c["policy"] == "random" else ck, label, out_dir)
@@ -166,21 +165,22 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
     groups: dict[tuple, list[dict]] = {}
     for r in runs:
         groups.setdefault((r["policy"], r["controller"], r["snake"]), []).append(r)
-    for key in list(groups):  # checkpoints of one seed (e.g. a run's snapshots) are not seeds: a row each
-        seeds = [m["seed"] for m in groups[key]]
-        if len(set(seeds)) < len(seeds):
-            for m in groups.pop(key):
-                groups[(*key, m["seed"], m.get("frames", 0), m["label"])] = [m]
     snakes = {k[2] for k in groups}
     controllers = {(k[0], k[1]) for k in groups}
     by = "Algorithm" if len(snakes) == 1 else ("Snake Size" if len(controllers) == 1 else "Run")
     rows, summary = [], []
+    table_rows = []  # (key, members, one checkpoint of a seed that has several)
     for key, members in groups.items():
+        if len({m["seed"] for m in members}) < len(members):  # e.g. a run's snapshots: not seeds, a row each
+            table_rows += [(key, [m], True) for m in members]
+        else:
+            table_rows.append((key, members, False))
+    for key, members, alone in table_rows:
         ms = [m["metrics"] for m in members]
         agg = aggregate(ms) if len(ms) > 1 else ms[0]
         label = row_label(members[0], by)
-        if len(key) > 3:
-            label += f" (seed {key[3]}, {key[4]:.2e} frames)"
+        if alone:
+            label += f" (seed {members[0]['seed']}, {members[0].get('frames', 0):.2e} frames)"
         rows.append((label, agg))
         summary.append({"row": label, "policy": key[0], "controller": key[1], "snake": key[2],
                         "runs": [m["label"] for m in members], "metrics": agg})

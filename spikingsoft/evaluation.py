@@ -45,6 +45,12 @@ class Episodes:
         return episode_metrics(self.success, self.game_time, self.total_reward, self.silence, self.destroyed)
 
 
+def run_label(controller: str, snake: str, seed, policy: str = "trained") -> str:
+    """The name of one evaluated policy in evaluate.py's outputs (metrics.json, episodes_<label>.csv) and in
+    success-against-frames CSVs: e.g. dts_3x3_seed0, dts_3x3_seed0_sampled."""
+    return f"{controller}_{snake}_seed{seed}" + ("_sampled" if policy == "sampled" else "")
+
+
 def episode_metrics(success, game_time, total_reward, silence, destroyed) -> dict:
     """The paper's metrics of a set of episodes (numpy arrays (E,)): rates in [0, 1], times in s."""
     n = len(success)

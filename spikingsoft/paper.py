@@ -83,6 +83,8 @@ def compare(which: str, metrics_files: list[str | Path]) -> str:
 def curve(metrics_files: list[str | Path]) -> tuple[str, str]:
     """(markdown, csv): every evaluated checkpoint's success and game time by run (controller_snake_seedS) and
     frames, from evaluate.py's per-checkpoint entries (`runs`, which hold the checkpoint's frames)."""
+    from .evaluation import run_label  # torch: only for this command
+
     rows = []
     for f in metrics_files:
         runs = json.loads(Path(f).read_text()).get("runs")
@@ -92,7 +94,7 @@ def curve(metrics_files: list[str | Path]) -> tuple[str, str]:
             if "frames" not in r:
                 raise SystemExit(f"error: {f} has a run without frames ({r.get('label')!r}): evaluate checkpoints "
                                  "with this version of evaluate.py, which records them.")
-            run = f"{r['controller']}_{r['snake']}_seed{r['seed']}" + ("_sampled" if r["policy"] == "sampled" else "")
+            run = run_label(r["controller"], r["snake"], r["seed"], r["policy"])
             rows.append((run, int(r["frames"]), r["metrics"]["success_rate"], r["metrics"]["game_time_mean"]))
     rows.sort()
     md = ["| run | frames | success | game time (s) |", "|---|---|---|---|"]

@@ -65,10 +65,10 @@ class SnakeVecEnv(VecEnv):
         cols = batch_infos(self.task)
         infos: list[dict[str, Any]] = [{k: cols[k][i].item() for k in INFO_KEYS} for i in range(self.num_envs)]
         if done.any():
+            bootstrap = trunc | (self.bootstrap_touch & cols["reached"] & ~cols["destroyed"])
             for i in np.flatnonzero(done):
                 infos[i]["terminal_observation"] = obs[i].copy()
-                touch = self.bootstrap_touch and bool(cols["reached"][i]) and not bool(cols["destroyed"][i])
-                infos[i]["TimeLimit.truncated"] = bool(trunc[i]) or touch
+                infos[i]["TimeLimit.truncated"] = bool(bootstrap[i])
             obs = to_numpy(self.task.reset(torch.from_numpy(done)))
         return obs, to_numpy(r.reward), done, infos
 
