@@ -57,22 +57,33 @@ def check_launcher(argv: list[str]) -> str | None:
     return None
 
 
+def unwritable(folder: str | Path) -> str | None:
+    """Why `folder` cannot be created and written (the OS's reason, e.g. 'Permission denied'), or None if it can.
+
+    The probe file is unique to this call: runs started together (two nohup jobs, a multirun's workers) share
+    ./outputs, and a shared probe name let one run delete the other's probe under it.
+    """
+    import tempfile
+
+    try:
+        os.makedirs(folder, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write_test_"):
+            pass
+    except OSError as e:
+        return e.strerror or str(e)
+    return None
+
+
 def check_output_dir(argv: list[str]) -> str | None:
     """Hydra creates its run folder before our code runs: test it first (a literal hydra.run.dir / sweep.dir, or
     ./outputs and ./multirun) so an unwritable folder gets one sentence instead of Hydra's traceback."""
-    import os
-
     wanted = [a.split("=", 1)[1] for a in argv if a.startswith(("hydra.run.dir=", "hydra.sweep.dir="))]
     folders = [w for w in wanted if "${" not in w] or (["multirun"] if "-m" in argv or "--multirun" in argv
                                                        else ["outputs"])
     for folder in folders:
-        try:
-            os.makedirs(folder, exist_ok=True)
-            probe = Path(folder) / ".write_test"
-            probe.write_text("")
-            probe.unlink()
-        except OSError as e:
-            return (f"the output folder {folder!r} cannot be written ({e.strerror}); choose another with "
+        reason = unwritable(folder)
+        if reason:
+            return (f"the output folder {folder!r} cannot be written ({reason}); choose another with "
                     "hydra.run.dir=... (or hydra.sweep.dir=... for -m).")
     return None
 

@@ -13,6 +13,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig
 
+from .cli import unwritable
 from .config import build_task, device_of, set_threads, to_dict
 from .errors import ConfigError
 from .settings import whole_number
@@ -53,14 +54,10 @@ def write_atomic(path: Path, text: str) -> None:
 
 
 def check_writable(folder: Path) -> None:
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / ".write_test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        raise ConfigError(f"the output folder {str(folder)!r} cannot be written ({e.strerror}); choose another "
-                          "with hydra.run.dir=...") from None
+    reason = unwritable(folder)
+    if reason:
+        raise ConfigError(f"the output folder {str(folder)!r} cannot be written ({reason}); choose another "
+                          "with hydra.run.dir=...")
 
 
 def validate(c: dict) -> None:

@@ -212,6 +212,25 @@ def test_missing_launcher_plugin_is_one_sentence(monkeypatch):
     assert cli.check_launcher(["-m", "hydra/launcher=local"]) is None  # joblib is in the test extra
 
 
+def test_output_folder_probe_survives_runs_started_together(tmp_path):
+    """Two train.py started at once share ./outputs; with one shared probe file a run deleted the other's probe
+    and stopped with 'cannot be written (No such file or directory)'. Probe from 8 threads at once."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from spikingsoft import cli
+
+    folder = tmp_path / "outputs"
+    with ThreadPoolExecutor(8) as pool:
+        answers = list(pool.map(lambda _: cli.check_output_dir([f"hydra.run.dir={folder}"]), range(2000)))
+    assert answers == [None] * 2000
+    assert list(folder.iterdir()) == []  # no probe left behind
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    assert cli.check_output_dir([f"hydra.run.dir={blocked}/run"]) == (
+        f"the output folder '{blocked}/run' cannot be written (Not a directory); choose another with "
+        "hydra.run.dir=... (or hydra.sweep.dir=... for -m).")
+
+
 @pytest.mark.parametrize(
     "patch,needle",
     [({"dtype": "float16"}, "dtype='float16' is not valid; accepted: float32, float64."),
