@@ -1,4 +1,0 @@
-- controller=dts
-- seed=2
-- ppo.lr_schedule=linear
-- ppo.snapshots=[1000000,3000000,5000000,7000000]

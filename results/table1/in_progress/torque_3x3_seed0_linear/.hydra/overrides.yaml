@@ -1,4 +1,0 @@
-- controller=torque
-- seed=0
-- ppo.lr_schedule=linear
-- ppo.snapshots=[1000000,3000000,5000000,7000000]
