@@ -3,7 +3,8 @@
 `export_checkpoint(model, vecnormalize, cfg, path)` writes a `checkpoint.pt` that `evaluate.py checkpoint=...`,
 `spikingsoft.pretrained.load_policy` and the recorder accept like a train.py checkpoint; its `policy_format` is
 "sb3" and its `actor` holds the weights of `SB3Actor`: SB3's deterministic action for an `MlpPolicy` with a
-diagonal Gaussian (the mean, clipped to the action box), behind VecNormalize's observation normalisation.
+diagonal Gaussian (the mean, clipped to the action box), behind VecNormalize's observation normalisation. A
+policy trained with gSDE (`ppo.use_sde`) exports its mean the same way; its noise is not exported (no sampled play).
 """
 
 from __future__ import annotations
@@ -54,11 +55,17 @@ def actor_from_state(task, cfg: dict, state: dict) -> SB3Actor:
     if "log_std" not in state:  # exported before the log std was kept: deterministic play only
         state["log_std"] = torch.full((task.action_dim,), float("nan"))
     actor.load_state_dict(state)
+    actor.exploration = a.get("exploration", "gaussian")
     return actor.to(dtype=task.dtype, device=task.device).eval()
 
 
 def policy(actor: SB3Actor, sample: bool = False):
     """`act(obs) -> action` (torch, no grad) of an exported actor: its clipped mean, or a clipped sample."""
+    if sample and getattr(actor, "exploration", "gaussian") == "gsde":
+        from .errors import ConfigError
+
+        raise ConfigError("this SB3 checkpoint explored with gSDE (ppo.use_sde=true), whose state-dependent noise is "
+                          "not exported, so it cannot be sampled; use policy=trained.")
     if sample and not bool(torch.isfinite(actor.log_std).all()):
         from .errors import ConfigError
 
@@ -92,7 +99,11 @@ def export_checkpoint(model, vecnormalize, cfg: dict, path: str | Path, frames: 
         for mine, theirs in zip([m for m in actor.body if isinstance(m, nn.Linear)], linears):
             mine.load_state_dict(theirs.state_dict())
         actor.action_net.load_state_dict(pol.action_net.state_dict())
-        actor.log_std.copy_(pol.log_std.detach())
+        gsde = bool(getattr(pol, "use_sde", False))
+        if gsde:  # a (features, actions) noise-scale matrix, not one std per action: sampled play is refused
+            actor.log_std.fill_(float("nan"))
+        else:
+            actor.log_std.copy_(pol.log_std.detach())
         space = model.action_space
         actor.low.copy_(torch.as_tensor(space.low))
         actor.high.copy_(torch.as_tensor(space.high))
@@ -104,7 +115,7 @@ def export_checkpoint(model, vecnormalize, cfg: dict, path: str | Path, frames: 
         else:
             actor.obs_var.fill_(1.0)
             actor.obs_var_eps.fill_(0.0)
-    cfg = {**cfg, "sb3": {"hidden": hidden, "activation": activation}}
+    cfg = {**cfg, "sb3": {"hidden": hidden, "activation": activation, "exploration": "gsde" if gsde else "gaussian"}}
     state = {"identity": ckpt_io.identity(cfg), "config": cfg, "actor": actor.state_dict(),
              "policy_format": FORMAT, "frames": int(frames), **(extra or {})}
     return ckpt_io.save_atomic(state, Path(path))

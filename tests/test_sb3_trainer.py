@@ -72,6 +72,26 @@ def test_log_std_init_sets_the_gaussians_initial_std_and_is_exported(tmp_path):
     assert torch.allclose(exported, t.model.policy.log_std.detach()) and (exported < -0.9).all()
 
 
+def test_gsde_trains_exports_its_mean_and_refuses_sampled_play(tmp_path):
+    import numpy as np
+
+    t = make_trainer(tiny_cfg(total=12, use_sde=True, sde_sample_freq=2, log_std_init=-1.5), tmp_path)
+    assert (t.model.use_sde, t.model.sde_sample_freq) == (True, 2)
+    assert t.model.policy.log_std.shape == (64, 6)  # the noise matrix over the 64 last hidden features
+    t.train(progress=False)
+    ck = ckpt_io.load(tmp_path)
+    assert ck["config"]["sb3"]["exploration"] == "gsde"
+    task = build_task({**tiny_cfg(), "num_envs": 4})
+    raw = task.reset()
+    t.env.training = False
+    want, _ = t.model.predict(t.env.normalize_obs(raw.numpy()), deterministic=True)
+    lo, hi = task.controller.action_bounds
+    got = checkpoint_policy(task, ck)(raw).numpy()
+    np.testing.assert_allclose(got, np.clip(want, lo, hi), atol=1e-5)
+    with pytest.raises(ConfigError, match=r"explored with gSDE \(ppo.use_sde=true\).*use policy=trained"):
+        checkpoint_policy(task, ck, sample=True)
+
+
 def test_linear_schedule_reaches_lr_min():
     from spikingsoft.training.sb3_trainer import LinearLR
 
@@ -102,6 +122,8 @@ def test_sb3_is_the_default_recipe_and_torchrl_a_choice():
     ({"trainer": "jax"}, "ppo.trainer='jax' is not valid; accepted: torchrl, sb3."),
     ({"target_kl": -0.01}, "ppo.target_kl=-0.01 is not valid: it must be a positive number or null."),
     ({"log_std_init": 9}, "ppo.log_std_init=9 is not valid: it must be a number in [-5, 5]"),
+    ({"use_sde": "yes"}, "ppo.use_sde='yes' is not valid: it must be true or false."),
+    ({"sde_sample_freq": 0}, "ppo.sde_sample_freq=0 is not valid: it must be -1 (once per rollout) or a whole"),
 ])
 def test_config_errors_are_one_sentence(tmp_path, patch, needle):
     with pytest.raises(ConfigError) as e:

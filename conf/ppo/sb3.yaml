@@ -33,5 +33,7 @@ ppo:
   stagger_start: false
   hidden: [64, 64]
   log_std_init: 0.0        # [policy_kwargs.log_std_init] initial log std of the Gaussian, in action units
+  use_sde: false           # [use_sde] gSDE: state-dependent noise (std ~ |64 tanh features| x exp(log_std_init))
+  sde_sample_freq: -1      # [sde_sample_freq] steps between gSDE noise draws; -1: once per rollout
   checkpoint_every: 20     # iterations (rollouts of 8192 frames at the defaults)
   snapshots: [1000000, 3000000]

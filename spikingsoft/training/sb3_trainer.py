@@ -76,6 +76,12 @@ class SB3Config:
     hidden: tuple[int, ...] = (64, 64)
     log_std_init: float = 0.0
     """[policy_kwargs.log_std_init] the Gaussian's initial log std, in the controller's action units (learned after)."""
+    use_sde: bool = False
+    """[use_sde] generalised state-dependent exploration: the action noise is the policy's last hidden features times
+    a learned noise matrix, redrawn every `sde_sample_freq` steps, instead of independent Gaussian draws each step.
+    Its action std is then about |features| · exp(log_std_init) (up to 8x exp(log_std_init) for 64 tanh features)."""
+    sde_sample_freq: int = -1
+    """[sde_sample_freq] steps between noise-matrix draws with use_sde; -1: once per rollout."""
     checkpoint_every: int = 20     # iterations (rollouts)
     snapshots: tuple[int, ...] = ()
 
@@ -94,6 +100,12 @@ class SB3Config:
                 and -5.0 <= c.log_std_init <= 5.0):
             raise ConfigError(f"ppo.log_std_init={c.log_std_init!r} is not valid: it must be a number in [-5, 5] "
                               "(the natural log of the initial action std).")
+        if not isinstance(c.use_sde, bool):
+            raise ConfigError(f"ppo.use_sde={c.use_sde!r} is not valid: it must be true or false.")
+        if not (isinstance(c.sde_sample_freq, int) and not isinstance(c.sde_sample_freq, bool)
+                and (c.sde_sample_freq == -1 or c.sde_sample_freq >= 1)):
+            raise ConfigError(f"ppo.sde_sample_freq={c.sde_sample_freq!r} is not valid: it must be -1 (once per "
+                              "rollout) or a whole number of steps >= 1.")
         return c
 
 
@@ -149,6 +161,7 @@ class SB3Trainer:
                 n_epochs=p.epochs, gamma=p.gamma, gae_lambda=p.lmbda, clip_range=p.clip_epsilon,
                 ent_coef=p.entropy_coeff, vf_coef=p.critic_coeff, max_grad_norm=p.max_grad_norm,
                 normalize_advantage=p.normalize_advantage, target_kl=p.target_kl, seed=self.seed, device="cpu", verbose=0,
+                use_sde=p.use_sde, sde_sample_freq=p.sde_sample_freq,
                 policy_kwargs={"net_arch": {"pi": list(p.hidden), "vf": list(p.hidden)},
                                "activation_fn": torch.nn.Tanh, "log_std_init": float(p.log_std_init)},
             )
