@@ -61,14 +61,12 @@ def actor_from_state(task, cfg: dict, state: dict) -> SB3Actor:
 
 def policy(actor: SB3Actor, sample: bool = False):
     """`act(obs) -> action` (torch, no grad) of an exported actor: its clipped mean, or a clipped sample."""
-    if sample and getattr(actor, "exploration", "gaussian") == "gsde":
+    if sample and not bool(torch.isfinite(actor.log_std).all()):  # no per-action std was exported
         from .errors import ConfigError
 
-        raise ConfigError("this SB3 checkpoint explored with gSDE (ppo.use_sde=true), whose state-dependent noise is "
-                          "not exported, so it cannot be sampled; use policy=trained.")
-    if sample and not bool(torch.isfinite(actor.log_std).all()):
-        from .errors import ConfigError
-
+        if getattr(actor, "exploration", "gaussian") == "gsde":
+            raise ConfigError("this SB3 checkpoint explored with gSDE (ppo.use_sde=true), whose state-dependent noise "
+                              "is not exported, so it cannot be sampled; use policy=trained.")
         raise ConfigError("this exported SB3 checkpoint has no log std (exported by an older version), so it cannot "
                           "be sampled; re-export it with spikingsoft.sb3_policy.export_checkpoint or use "
                           "policy=trained.")
