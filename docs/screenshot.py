@@ -12,7 +12,8 @@ The viewer turns its log messages into notification toasts over the plots ("Soft
 adapter, "Listening for gRPC connections"); it is started with RUST_LOG=off so that it logs nothing and shows no
 toast. `rerun --headless --screenshot-to` is not used: it takes its picture before the file has loaded.
 
-The first recording of the file is shown (a Recorder file holds one per recorded episode).
+The file must hold one recorded episode (`evaluate.py ... record=1`): opened through ViewerClient, a file of several
+(a Recorder file holds one recording per episode) shows only its last one, so the script refuses such a file.
 """
 
 from __future__ import annotations
@@ -134,6 +135,12 @@ def screenshot(rrd: str, out: str, t: float | None = None, size: tuple[int, int]
     from rerun.experimental import ViewerClient
 
     rrd = str(Path(rrd).resolve())
+    from rerun.chunk import RrdReader
+
+    stores = [e for e in RrdReader(rrd).recordings() if e.kind == "recording"]
+    if len(stores) != 1:
+        raise ValueError(f"{rrd} holds {len(stores)} recorded episodes; a screenshot needs a file of one "
+                         "(evaluate.py ... record=1), since the headless viewer shows only a file's last recording")
     port = _free_port()
     env = {**os.environ, "RERUN_ANALYTICS": "0", "RERUN_APP_ONLY": "true", "RUST_LOG": "off"}
     cmd = [_rerun_exe(), "--headless", "--window-size", f"{size[0]}x{size[1] + TOP_BAND}", "--port", str(port),
@@ -194,7 +201,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--size", default="1600x900", help="viewer size in logical points, WIDTHxHEIGHT")
     a = ap.parse_args(argv)
     w, h = (int(v) for v in a.size.lower().split("x"))
-    t = screenshot(a.rrd, a.out, a.time, (w, h))
+    try:
+        t = screenshot(a.rrd, a.out, a.time, (w, h))
+    except ValueError as e:
+        sys.exit(str(e))
     print(f"{a.out}: {a.rrd} at {TIMELINE} = {t:.3f} s, {w}x{h}")
 
 

@@ -164,3 +164,18 @@ def test_head_path_of_a_short_or_coarse_trace():
     rows, strips = head_path(np.arange(1, 6) * 1.0, np.arange(15.0).reshape(5, 3))  # a frame per second
     assert list(rows) == [0, 1, 2, 3, 4] and [len(s) for s in strips] == [1, 2, 3, 4, 5]
     assert head_path(np.zeros(0), np.zeros((0, 3)))[1] == []
+
+
+def test_screenshot_refuses_a_file_of_several_episodes(tmp_path):
+    """docs/screenshot.py: the headless viewer shows one recording of a several-episode file, so it stops first, in
+    one sentence naming the file and how to record one episode (before any viewer starts)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("screenshot", Path(__file__).parent.parent / "docs" / "screenshot.py")
+    shot = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(shot)
+    rrd = write(tmp_path / "rec.rrd", synthetic_episode(seconds=2.0), synthetic_episode(seconds=2.0, seed=1))
+    with pytest.raises(ValueError, match=r"rec\.rrd holds 2 recorded episodes; .*record=1"):
+        shot.screenshot(str(rrd), str(tmp_path / "out.png"))
+    assert not (tmp_path / "out.png").exists()
