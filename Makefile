@@ -28,7 +28,7 @@ demo: setup
 	$(BIN)/python evaluate.py checkpoint=pretrained/dts_3x3_sb3 episodes=8 batch=8 record=2 eval_seed=$(DEMO_SEED) \
 		hydra.run.dir=outputs/demo/pretrained
 	$(BIN)/rerun rrd verify outputs/demo/pretrained/recording_*.rrd
-	@echo "demo artefacts: outputs/demo/train (checkpoint.pt, training_curves.png, logs/), outputs/demo/eval (the smoke run's table.md, metrics.json), outputs/demo/pretrained (the shipped policy's table.md, metrics.json, recording_*.rrd: open with $(BIN)/rerun FILE)"
+	@echo "demo artefacts: outputs/demo/train (checkpoint.pt, training_curves.png, logs/), outputs/demo/eval (the smoke run's table.md, metrics.json), outputs/demo/pretrained (the shipped policy's table.md, metrics.json, recording_*.rrd, one per episode: open them with $(BIN)/rerun outputs/demo/pretrained/recording_*.rrd)"
 
 sim-demo: setup
 	$(BIN)/python -m spikingsoft.physics.demo

@@ -9,7 +9,7 @@ episodes: 1000
 batch: 250           # episodes simulated together
 eval_seed: 2024      # the evaluation targets: the same for every method
 threads: auto        # (the training recipe ppo=sb3 sets 1; evaluation's batched episodes use the cores)
-record: 0            # how many of the episodes go into the Rerun recording (one .rrd per evaluated run)
+record: 0            # how many of the episodes are recorded for Rerun (one .rrd per episode: recording_<run>_episode_<i>.rrd)
 record_every: 10     # substeps between recorded body frames (100 Hz)
 record_signals_every: 10   # substeps between recorded neuron/torque samples (100 Hz; 1 = every substep, 10x the file)
 env:

@@ -12,8 +12,8 @@ The viewer turns its log messages into notification toasts over the plots ("Soft
 adapter, "Listening for gRPC connections"); it is started with RUST_LOG=off so that it logs nothing and shows no
 toast. `rerun --headless --screenshot-to` is not used: it takes its picture before the file has loaded.
 
-The file must hold one recorded episode (`evaluate.py ... record=1`): opened through ViewerClient, a file of several
-(a Recorder file holds one recording per episode) shows only its last one, so the script refuses such a file.
+The file must hold one recorded episode (evaluate.py writes one file per episode): the viewer loads only one
+recording of a file that holds several (e.g. made by `rerun rrd merge`), so the script refuses such a file.
 """
 
 from __future__ import annotations
@@ -140,7 +140,7 @@ def screenshot(rrd: str, out: str, t: float | None = None, size: tuple[int, int]
     stores = [e for e in RrdReader(rrd).recordings() if e.kind == "recording"]
     if len(stores) != 1:
         raise ValueError(f"{rrd} holds {len(stores)} recorded episodes; a screenshot needs a file of one "
-                         "(evaluate.py ... record=1), since the headless viewer shows only a file's last recording")
+                         "(evaluate.py record=1 writes one per episode), since the viewer loads only one of them")
     port = _free_port()
     env = {**os.environ, "RERUN_ANALYTICS": "0", "RERUN_APP_ONLY": "true", "RUST_LOG": "off"}
     cmd = [_rerun_exe(), "--headless", "--window-size", f"{size[0]}x{size[1] + TOP_BAND}", "--port", str(port),

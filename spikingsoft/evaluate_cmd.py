@@ -92,7 +92,7 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
             torch.manual_seed(c["eval_seed"] + 1)  # the draws, reproducible
         policy = checkpoint_policy(task, ck, sample)
     targets = evaluation_targets(episodes, c["eval_seed"], task.cfg.target_center, task.cfg.target_radius)
-    recorder = Recorder(out_dir / f"recording_{label}.rrd", label) if c["record"] else None
+    recorder = Recorder(out_dir, label) if c["record"] else None
     from tqdm.auto import tqdm
 
     bar = tqdm(total=episodes, unit="episodes", desc=label, dynamic_ncols=True)
@@ -103,7 +103,7 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
                            signal_every=c.get("record_signals_every", 10))
     finally:
         bar.close()
-        rrd = recorder.close() if recorder else None
+        rrds = recorder.close() if recorder else []
     metrics = eps.metrics()
     buf = io.StringIO()
     w = csv.writer(buf)
@@ -118,7 +118,7 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
     return {
         "label": label, "controller": run_cfg["controller"]["name"], "snake": f"{snake['segments']}x{snake['nodes']}",
         "seed": run_cfg.get("seed"), "policy": c["policy"], "metrics": metrics, "episodes_csv": str(episodes_csv),
-        "recording": str(rrd) if rrd else None, "seconds": time.perf_counter() - t0,
+        "recordings": [str(p) for p in rrds], "seconds": time.perf_counter() - t0,
     }
 
 
@@ -193,6 +193,8 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
     print(md)
     print(f"metrics: {out_dir / 'metrics.json'}\ntable: {out_dir / 'table.md'}")
     for r in runs:
-        if r["recording"]:
-            print(f"recording: {r['recording']}  (play it back: rerun {r['recording']})")
+        if r["recordings"]:
+            glob = Path(r["recordings"][0]).parent / f"recording_{r['label']}_episode_*.rrd"
+            print(f"recordings: {glob}  ({len(r['recordings'])} file(s), one episode each; play them back together: "
+                  f"rerun {glob})")
     return result

@@ -1,4 +1,4 @@
-"""Rerun recordings of evaluated episodes: one `.rrd` file per run, one recording (explicit id) per episode.
+"""Rerun recordings of evaluated episodes: one `.rrd` file per episode, one recording (explicit id) in each.
 
 Entities, on the `sim_time` timeline (seconds), at the rates evaluate.py's `record_every` (`trace_every`) and
 `record_signals_every` (`signal_every`) set:
@@ -20,19 +20,20 @@ The head path is re-sent whole at each update, so its cost grows with (duration 
 `HEAD_PATH_SPACING`): about 25 000 points for 50 s, against 12.5 M when it was re-sent at every body frame.
 
 A blueprint saved in the file opens the 3D view beside the time series, each plot's Y range fitted to its signal
-(`panel_ranges`). The viewer keeps one blueprint per application id, shared by all the recordings of a file, so a
-`Recorder` writes one blueprint whose ranges cover every episode of the file; `write_episode` on its own embeds one
-fitted to its episode. Whole episodes are sent with `send_columns`. Episodes are written to temporary files and
-merged into the final file by `rerun rrd merge`, then renamed into place: a recording file is complete or absent.
+(`panel_ranges`). One episode per file, because the viewer (rerun 0.41) loads only one recording of a file that
+holds several (the others are "not loaded"), while it lists every recording of several files opened together
+(`rerun DIR/recording_*.rrd`). The viewer keeps one blueprint per application id, shared by the recordings open
+at once, so a `Recorder` gives every file of a run the same blueprint, its ranges covering all the run's recorded
+episodes; `write_episode` on its own embeds one fitted to its episode. Whole episodes are sent with
+`send_columns`. Each file is written under a temporary name and renamed into place: a recording file is complete or
+absent.
 """
 
 from __future__ import annotations
 
 import os
-import shutil
-import subprocess
 import sys
-import tempfile
+import uuid
 from pathlib import Path
 
 import numpy as np
@@ -166,14 +167,15 @@ def _blueprint(rrb, controller: str, ranges: dict[str, tuple[float, float]] | No
     )
 
 
-def write_episode(path: str | Path, ep: dict, recording_id: str, blueprint: bool = True) -> None:
+def write_episode(path: str | Path, ep: dict, recording_id: str,
+                  ranges: dict[str, tuple[float, float]] | None = None) -> None:
     """One episode trace (evaluation._episode_trace) as one recording in its own .rrd file, with a default blueprint
-    fitted to it unless `blueprint` is false (a Recorder writes one for the whole file)."""
+    whose plot ranges are `ranges` (panel_ranges; default: fitted to this episode)."""
     import rerun as rr
     import rerun.blueprint as rrb
 
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
-    rec.save(str(path), default_blueprint=_blueprint(rrb, ep["controller"], panel_ranges(ep)) if blueprint else None)
+    rec.save(str(path), default_blueprint=_blueprint(rrb, ep["controller"], ranges or panel_ranges(ep)))
     m = ep["torque"].shape[1]
     seg_names = [f"segment {s}" for s in range(m)]
     t_body = ep["body_time"]
@@ -220,39 +222,36 @@ def rerun_cli() -> list[str]:
 
 
 class Recorder:
-    """Collects episodes, then writes them into one .rrd file (atomically) with `close()`."""
+    """Collects a run's recorded episodes, then writes each into its own .rrd file in `folder` with `close()`:
+    `recording_<label>_episode_<index>.rrd` (index: the episode's row in the evaluation, 5 digits)."""
 
-    def __init__(self, path: str | Path, label: str):
-        self.path = Path(path)
+    def __init__(self, folder: str | Path, label: str):
+        self.folder = Path(folder)
         self.label = label
-        self.tmp = Path(tempfile.mkdtemp(prefix=".rrd_", dir=self.path.parent))
-        self.parts: list[Path] = []
-        self.controller: str | None = None
+        self.episodes: list[tuple[int, dict]] = []
         self.extremes: dict[str, tuple[float, float]] = {}
         """The signals' extremes over the episodes so far: the blueprint's ranges cover them all."""
 
+    def path(self, index: int) -> Path:
+        return self.folder / f"recording_{self.label}_episode_{index:05d}.rrd"
+
     def add(self, index: int, ep: dict) -> None:
-        part = self.tmp / f"episode_{index:05d}.rrd"
-        write_episode(part, ep, recording_id=f"{self.label}_episode_{index:05d}", blueprint=False)
-        self.parts.append(part)
-        self.controller = self.controller or ep["controller"]
+        self.episodes.append((index, ep))
         self.extremes = _merge_extremes(self.extremes, signal_extremes(ep))
 
-    def close(self) -> Path | None:
-        try:
-            if not self.parts:
-                return None
-            import rerun.blueprint as rrb
-
-            bp = self.tmp / "blueprint.rbl"
-            _blueprint(rrb, self.controller, panel_ranges(extremes=self.extremes)).save(APP_ID, str(bp))
-            out = self.tmp / "merged.rrd"
-            env = {**os.environ, "RERUN_ANALYTICS": "0", "RUST_LOG": "warn"}
-            r = subprocess.run([*rerun_cli(), "rrd", "merge", str(bp), *map(str, self.parts), "-o", str(out)],
-                               capture_output=True, text=True, env=env)
-            if r.returncode != 0:
-                raise RuntimeError(f"rerun rrd merge failed: {r.stderr.strip()[-500:]}")
-            os.replace(out, self.path)
-            return self.path
-        finally:
-            shutil.rmtree(self.tmp, ignore_errors=True)
+    def close(self) -> list[Path]:
+        """Write the files (each atomically: a temporary name, then renamed); returns their paths in episode order."""
+        ranges = panel_ranges(extremes=self.extremes)
+        out = []
+        for index, ep in sorted(self.episodes, key=lambda e: e[0]):
+            final = self.path(index)
+            tmp = self.folder / f".{final.name}.{uuid.uuid4().hex}.tmp"  # created by rerun, with the umask's mode
+            try:
+                write_episode(tmp, ep, recording_id=f"{self.label}_episode_{index:05d}", ranges=ranges)
+                os.replace(tmp, final)
+            finally:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+            out.append(final)
+        self.episodes = []
+        return out

@@ -126,12 +126,17 @@ def test_evaluate_checkpoint_writes_table_metrics_and_recording(trained_run, tmp
     assert (out / "table.md").read_text().startswith("| Algorithm |")
     rows = (out / "episodes_dts_3x3_seed0.csv").read_text().splitlines()
     assert len(rows) == 4 and rows[0].endswith(",destroyed,closest")
-    # the recording: one recording per episode, whole episodes in columns
+    # the recordings: one file per recorded episode, whole episodes in columns
     from rerun.chunk import RrdReader
 
-    rrd = RrdReader(out / "recording_dts_3x3_seed0.rrd")
+    files = [out / f"recording_dts_3x3_seed0_episode_0000{i}.rrd" for i in (0, 1)]
+    assert m["runs"][0]["recordings"] == [str(f) for f in files]
+    assert sorted(out.glob("*.rrd")) == files and not list(out.glob(".*.tmp"))
+    assert f"recordings: {out}/recording_dts_3x3_seed0_episode_*.rrd  (2 file(s)" in r.stdout
+    assert [s.recording_id for s in RrdReader(files[1]).recordings()] == ["dts_3x3_seed0_episode_00001"]
+    rrd = RrdReader(files[0])
     recs = rrd.recordings()
-    assert [s.recording_id for s in recs] == ["dts_3x3_seed0_episode_00000", "dts_3x3_seed0_episode_00001"]
+    assert [s.recording_id for s in recs] == ["dts_3x3_seed0_episode_00000"]
     assert rrd.blueprints()
     store = rrd.store(store=recs[0])
     paths = set(store.schema().entity_paths())

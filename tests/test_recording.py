@@ -48,8 +48,9 @@ def synthetic_episode(seconds=50.0, controller="dts", seed=0, dt=1e-3, substeps=
     return ep
 
 
-def write(path, *episodes):
-    rec = Recorder(path, "synthetic")
+def write(folder, *episodes):
+    """The Recorder's files for these episodes (indices 0, 1, ...), in episode order."""
+    rec = Recorder(folder, "synthetic")
     for i, ep in enumerate(episodes):
         rec.add(i, ep)
     return rec.close()
@@ -77,7 +78,7 @@ def test_episode_trace_shape_matches_the_synthetic_one():
 
 
 def test_fifty_second_episode_is_small_and_verifies_quickly(tmp_path):
-    path = write(tmp_path / "rec.rrd", synthetic_episode())
+    (path,) = write(tmp_path, synthetic_episode())
     size = os.path.getsize(path)
     assert size < 5e6, f"{size / 1e6:.1f} MB"
     env = {**os.environ, "RERUN_ANALYTICS": "0", "RUST_LOG": "warn"}
@@ -93,7 +94,7 @@ def test_head_path_grows_to_the_final_head_and_blueprint_is_saved(tmp_path):
     from rerun.chunk import RrdReader
 
     ep = synthetic_episode()
-    rrd = RrdReader(write(tmp_path / "rec.rrd", ep))
+    rrd = RrdReader(write(tmp_path, ep)[0])
     assert [b.application_id for b in rrd.blueprints()] == [APP_ID]
     (rec,) = rrd.recordings()
     store = rrd.store(store=rec)
@@ -141,19 +142,32 @@ def test_panel_ranges_contain_their_signals():
     assert panel_ranges(far)["torque"][1] > 0
 
 
-def test_recorder_blueprint_ranges_cover_every_episode(tmp_path):
+def test_recorder_writes_one_file_per_episode_sharing_one_layout(tmp_path):
+    """One recording per file (the viewer loads one recording of a file that holds several), named by run label and
+    episode index; every file's blueprint has the same ranges, covering all the run's episodes, since the viewer
+    shares one layout among the recordings open at once; no temporary file is left."""
     from rerun.chunk import RrdReader
 
     a, b = synthetic_episode(seconds=2.0), synthetic_episode(seconds=2.0, target=(-10.0, 5.0), seed=1)
-    rrd = RrdReader(write(tmp_path / "rec.rrd", a, b))
-    assert len(rrd.recordings()) == 2 and len(rrd.blueprints()) == 1  # one layout per file: the viewer shares it
-    got = []
-    for ch in rrd.store(store=rrd.blueprints()[0]).stream().to_chunks():
-        if ch.entity_path.endswith("/ScalarAxis"):
-            got += ch.to_record_batch().column("ScalarAxis:range").to_pylist()
+    rec = Recorder(tmp_path, "dts_3x3_seed0")
+    rec.add(3, b)
+    rec.add(0, a)
+    paths = rec.close()
+    assert [p.name for p in paths] == ["recording_dts_3x3_seed0_episode_00000.rrd",
+                                       "recording_dts_3x3_seed0_episode_00003.rrd"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [p.name for p in paths]
     expected = panel_ranges(a, b)
-    assert sorted(tuple(g[0]) for g in got) == sorted(expected.values())
     assert panel_ranges(a)["head_distance"] != expected["head_distance"]
+    for path, rid, ep in zip(paths, ("dts_3x3_seed0_episode_00000", "dts_3x3_seed0_episode_00003"), (a, b)):
+        rrd = RrdReader(path)
+        assert [r.recording_id for r in rrd.recordings()] == [rid] and len(rrd.blueprints()) == 1
+        got = []
+        for ch in rrd.store(store=rrd.blueprints()[0]).stream().to_chunks():
+            if ch.entity_path.endswith("/ScalarAxis"):
+                got += ch.to_record_batch().column("ScalarAxis:range").to_pylist()
+        assert sorted(tuple(g[0]) for g in got) == sorted(expected.values())
+        t, _ = entity_rows(rrd.store(store=rrd.recordings()[0]), "/signals/reward")
+        np.testing.assert_allclose(t, ep["step_time"], atol=1e-6)  # each file holds its own episode
 
 
 def test_head_path_of_a_short_or_coarse_trace():
@@ -167,7 +181,7 @@ def test_head_path_of_a_short_or_coarse_trace():
 
 
 def test_screenshot_refuses_a_file_of_several_episodes(tmp_path):
-    """docs/screenshot.py: the headless viewer shows one recording of a several-episode file, so it stops first, in
+    """docs/screenshot.py: the viewer loads one recording of a several-episode file, so the script stops first, in
     one sentence naming the file and how to record one episode (before any viewer starts)."""
     import importlib.util
     from pathlib import Path
@@ -175,7 +189,11 @@ def test_screenshot_refuses_a_file_of_several_episodes(tmp_path):
     spec = importlib.util.spec_from_file_location("screenshot", Path(__file__).parent.parent / "docs" / "screenshot.py")
     shot = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(shot)
-    rrd = write(tmp_path / "rec.rrd", synthetic_episode(seconds=2.0), synthetic_episode(seconds=2.0, seed=1))
+    parts = write(tmp_path, synthetic_episode(seconds=2.0), synthetic_episode(seconds=2.0, seed=1))
+    rrd = tmp_path / "rec.rrd"  # both episodes in one file, as `rerun rrd merge` (or our recordings before) made it
+    env = {**os.environ, "RERUN_ANALYTICS": "0", "RUST_LOG": "warn"}
+    subprocess.run([*rerun_cli(), "rrd", "merge", *map(str, parts), "-o", str(rrd)], check=True, env=env,
+                   capture_output=True)
     with pytest.raises(ValueError, match=r"rec\.rrd holds 2 recorded episodes; .*record=1"):
         shot.screenshot(str(rrd), str(tmp_path / "out.png"))
     assert not (tmp_path / "out.png").exists()
