@@ -8,7 +8,7 @@ n_steps 512 x 16 snakes; `--n-steps 2048` for SB3's own) into `--out` for `--fra
 run's median training frames/s.
 
     python benchmarks/sb3_compare.py --out outputs/sb3/dts_3x3_s0 --frames 10000000 --threads 1
-    python benchmarks/sb3_compare.py --out outputs/sb3/dts_3x3_s0 --frames 10000000 --ours results/table1/runs/dts_3x3_seed0
+    python benchmarks/sb3_compare.py --out outputs/sb3/dts_3x3_s0 --frames 10000000 --ours results/table1/torchrl/runs/dts_3x3_seed0
 """
 
 from __future__ import annotations
