@@ -3,7 +3,7 @@ PY ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# evaluation targets whose first two the shipped dts_3x3_sb3 reaches (7 of 8), so the recording shows it working
+# evaluation targets whose first two the shipped dts_3x3 reaches (7 of 8), so the recording shows it working
 DEMO_SEED ?= 7
 
 .PHONY: setup demo sim-demo test bench clean
@@ -25,7 +25,7 @@ setup: $(STAMP)
 demo: setup
 	$(BIN)/python train.py ppo=smoke hydra.run.dir=outputs/demo/train
 	$(BIN)/python evaluate.py checkpoint=outputs/demo/train episodes=8 batch=8 hydra.run.dir=outputs/demo/eval
-	$(BIN)/python evaluate.py checkpoint=pretrained/dts_3x3_sb3 episodes=8 batch=8 record=2 eval_seed=$(DEMO_SEED) \
+	$(BIN)/python evaluate.py checkpoint=pretrained/dts_3x3 episodes=8 batch=8 record=2 eval_seed=$(DEMO_SEED) \
 		hydra.run.dir=outputs/demo/pretrained
 	$(BIN)/rerun rrd verify outputs/demo/pretrained/recording_*.rrd
 	@echo "demo artefacts: outputs/demo/train (checkpoint.pt, training_curves.png, logs/), outputs/demo/eval (the smoke run's table.md, metrics.json), outputs/demo/pretrained (the shipped policy's table.md, metrics.json, recording_*.rrd, one per episode: open them with $(BIN)/rerun outputs/demo/pretrained/recording_*.rrd)"
