@@ -53,6 +53,17 @@ def _ours(m: dict) -> tuple[str, str, str, str, int]:
             _pm(100 * m["silence_rate"], m.get("silence_rate_std", 0) * 100, True), 1)
 
 
+def _row_key(which: str, row: dict) -> str:
+    """The paper's row a row of evaluate.py's table stands for. Table II's rows are snake sizes; an evaluation of
+    one size alone is tabled by method (e.g. "SpikingSoft controller with PPO"), so its trained dts row is keyed by
+    its snake ("6 node 3 segment" for 3x6)."""
+    if which == "table2" and row.get("controller") == "dts" and row.get("policy") == "trained" and \
+            "x" in str(row.get("snake", "")) and not row["row"].endswith(" segment"):
+        m, n = row["snake"].split("x")
+        return f"{n} node {m} segment"
+    return row["row"]
+
+
 def compare(which: str, metrics_files: list[str | Path]) -> str:
     """Markdown: each paper row with ours beneath it (seeds, success, game time, reward, silence)."""
     first, paper = PAPER[which]
@@ -62,7 +73,7 @@ def compare(which: str, metrics_files: list[str | Path]) -> str:
         d = json.loads(Path(f).read_text())
         episodes.add((d["episodes"], d["eval_seed"], d["time_limit"]))
         for row in d["table"]:
-            ours[row["row"]] = row["metrics"]
+            ours[_row_key(which, row)] = row["metrics"]
     lines = [f"| {first} | | training seeds | Success Rate ↑ | Game Time (s) ↓ | Total Reward ↑ | Silence Rate ↑ |",
              "|---|---|---|---|---|---|---|"]
     for label, (sr, gt, tr, si) in paper.items():

@@ -68,3 +68,16 @@ def test_curve_refuses_a_file_without_runs(tmp_path):
     p = metrics_file(tmp_path, [])
     with pytest.raises(SystemExit, match="holds no evaluated runs: give the metrics.json files evaluate.py wrote"):
         curve([p])
+
+
+def test_table2_takes_a_one_size_evaluation_by_its_snake(tmp_path):
+    """evaluate.py tables a lone snake size by method; Table II still puts it in its size's row."""
+    one = {"success_rate": 0.816, "game_time_mean": 27.06, "game_time_std": 15.44, "total_reward_mean": -992.41,
+           "total_reward_std": 768.33, "silence_rate": 0.2133, "silence_rate_std": 0.065}
+    a = metrics_file(tmp_path, [{"row": "SpikingSoft controller with PPO", "controller": "dts", "policy": "trained",
+                                 "snake": "3x6", "metrics": one}])
+    md = compare("table2", [a]).splitlines()
+    i = md.index("| 6 node 3 segment | paper | 5 | 91.33% ± 0.94% | 21.34 ± 9.88 | -1004.14 ± 770.97 | 21.46% ± 5.14% |")
+    assert md[i + 1] == "| | **ours** | 1 | 81.60% | 27.06 ± 15.44 | -992.41 ± 768.33 | 21.33% ± 6.50% |"
+    assert md[md.index("| 3 node 3 segment | paper | 5 | 89.33% ± 0.47% | 19.24 ± 11.09 | -805.18 ± 669.44 | "
+                       "26.42% ± 7.57% |") + 1] == "| | **ours** | - | not run | | | |"
