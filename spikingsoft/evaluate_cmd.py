@@ -16,6 +16,7 @@ from omegaconf import DictConfig
 from .cli import unwritable
 from .config import build_task, device_of, set_threads, to_dict
 from .errors import ConfigError
+from .paper import size_label
 from .settings import whole_number
 from .evaluation import (aggregate, checkpoint_policy, evaluation_targets, random_policy, run_episodes, run_label,
                          table)
@@ -126,13 +127,12 @@ def row_label(r: dict, by: str) -> str:
     if r["policy"] == "random":
         name = "Random action"
         return name if by == "Algorithm" else f"{name} ({r['snake']})"
-    m, n = r["snake"].split("x")
     if by == "Snake Size":
-        return f"{n} node {m} segment"
+        return size_label(r["snake"])
     name = METHOD_NAMES.get(r["controller"], r["controller"])
     if r["policy"] == "sampled":
         name += " (sampled actions)"
-    return name if by == "Algorithm" else f"{name}, {n} node {m} segment"
+    return name if by == "Algorithm" else f"{name}, {size_label(r['snake'])}"
 
 
 def main(cfg: DictConfig, out_dir: Path) -> dict:
@@ -192,9 +192,11 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
     write_atomic(out_dir / "table.md", md)
     print(md)
     print(f"metrics: {out_dir / 'metrics.json'}\ntable: {out_dir / 'table.md'}")
+    from .recording import episode_file
+
     for r in runs:
         if r["recordings"]:
-            glob = Path(r["recordings"][0]).parent / f"recording_{r['label']}_episode_*.rrd"
+            glob = out_dir / episode_file(r["label"])
             print(f"recordings: {glob}  ({len(r['recordings'])} file(s), one episode each; play them back together: "
                   f"rerun {glob})")
     return result

@@ -53,14 +53,19 @@ def _ours(m: dict) -> tuple[str, str, str, str, int]:
             _pm(100 * m["silence_rate"], m.get("silence_rate_std", 0) * 100, True), 1)
 
 
+def size_label(snake: str) -> str:
+    """The paper's name of a snake size: "3x6" (segments x nodes) -> "6 node 3 segment"."""
+    m, n = snake.split("x")
+    return f"{n} node {m} segment"
+
+
 def _row_key(which: str, row: dict) -> str:
     """The paper's row a row of evaluate.py's table stands for. Table II's rows are snake sizes; an evaluation of
     one size alone is tabled by method (e.g. "SpikingSoft controller with PPO"), so its trained dts row is keyed by
     its snake ("6 node 3 segment" for 3x6)."""
     if which == "table2" and row.get("controller") == "dts" and row.get("policy") == "trained" and \
-            "x" in str(row.get("snake", "")) and not row["row"].endswith(" segment"):
-        m, n = row["snake"].split("x")
-        return f"{n} node {m} segment"
+            row.get("snake") and not row["row"].endswith(" segment"):
+        return size_label(row["snake"])
     return row["row"]
 
 

@@ -221,9 +221,15 @@ def rerun_cli() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "rerun"]
 
 
+def episode_file(label: str, index: int | None = None) -> str:
+    """The file name of run `label`'s recorded episode `index` (its row in the evaluation), or with index None the
+    glob of all of them: `recording_<label>_episode_<index, 5 digits>.rrd`. Its recording id is the name's middle."""
+    return f"recording_{label}_episode_{'*' if index is None else f'{index:05d}'}.rrd"
+
+
 class Recorder:
-    """Collects a run's recorded episodes, then writes each into its own .rrd file in `folder` with `close()`:
-    `recording_<label>_episode_<index>.rrd` (index: the episode's row in the evaluation, 5 digits)."""
+    """Collects a run's recorded episodes, then writes each into its own .rrd file in `folder` with `close()`,
+    named by `episode_file`."""
 
     def __init__(self, folder: str | Path, label: str):
         self.folder = Path(folder)
@@ -231,9 +237,6 @@ class Recorder:
         self.episodes: list[tuple[int, dict]] = []
         self.extremes: dict[str, tuple[float, float]] = {}
         """The signals' extremes over the episodes so far: the blueprint's ranges cover them all."""
-
-    def path(self, index: int) -> Path:
-        return self.folder / f"recording_{self.label}_episode_{index:05d}.rrd"
 
     def add(self, index: int, ep: dict) -> None:
         self.episodes.append((index, ep))
@@ -244,10 +247,10 @@ class Recorder:
         ranges = panel_ranges(extremes=self.extremes)
         out = []
         for index, ep in sorted(self.episodes, key=lambda e: e[0]):
-            final = self.path(index)
+            final = self.folder / episode_file(self.label, index)
             tmp = self.folder / f".{final.name}.{uuid.uuid4().hex}.tmp"  # created by rerun, with the umask's mode
             try:
-                write_episode(tmp, ep, recording_id=f"{self.label}_episode_{index:05d}", ranges=ranges)
+                write_episode(tmp, ep, recording_id=final.stem.removeprefix("recording_"), ranges=ranges)
                 os.replace(tmp, final)
             finally:
                 if os.path.exists(tmp):
