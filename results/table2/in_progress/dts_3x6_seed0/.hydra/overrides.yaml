@@ -1,4 +1,0 @@
-- snake=3x6
-- seed=0
-- threads=1
-- ppo.snapshots=[1000000,3000000,5000000,7000000]
