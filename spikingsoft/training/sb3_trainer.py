@@ -1,6 +1,7 @@
 """PPO by Stable-Baselines3 (`train.py ppo=sb3`, the default recipe): the paper's library, in our run folder.
 
-The run trains SB3's `PPO("MlpPolicy")` (conf/ppo/sb3.yaml: SB3's documented defaults but n_steps 512 and a linear lr schedule; separate 2x64 tanh actor and critic, a diagonal Gaussian with a
+The run trains SB3's `PPO("MlpPolicy")` (as `spikingsoft.training.sb3_update.LeanPPO`: SB3's update to the bit, with
+less overhead per minibatch; conf/ppo/sb3.yaml: SB3's documented defaults but n_steps 512 and a linear lr schedule; separate 2x64 tanh actor and critic, a diagonal Gaussian with a
 state-independent log std, actions clipped to the controller's box) on the batched snake through
 `spikingsoft.sb3.SnakeVecEnv`, under `VecMonitor` and `VecNormalize` (running observation mean/std, clipped to
 ±`clip_obs`; rewards divided by the running std of the discounted return). One iteration = one SB3 rollout of
@@ -123,10 +124,10 @@ class SB3Trainer:
     """Builds SB3's PPO from a resolved config dict and trains into `run_dir` (module docstring for the files)."""
 
     def __init__(self, cfg: dict, run_dir: str | Path, resume: dict | None = None):
-        from stable_baselines3 import PPO
         from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
         from ..sb3 import SnakeVecEnv
+        from .sb3_update import LeanPPO
 
         self.cfg = {k: v for k, v in cfg.items() if k != "sb3"}  # "sb3": the exported layout, rewritten on save
         self.run_dir = Path(run_dir)
@@ -145,10 +146,10 @@ class SB3Trainer:
                 raise ConfigError(f"{str(self.run_dir)!r} has no {MODEL} and {NORM} to resume this ppo=sb3 run from; "
                                   "start a new run.")
             self.env = VecNormalize.load(str(norm_pkl), monitor)
-            self.model = PPO.load(str(model_zip), env=self.env, device="cpu",
+            self.model = LeanPPO.load(str(model_zip), env=self.env, device="cpu",
                                   custom_objects={"learning_rate": lr, "lr_schedule": lr})
             self.model._last_obs = None  # the snakes are new: learn() resets them
-            if "rng" in resume:  # after PPO.load, which reseeds torch and numpy with the run's seed
+            if "rng" in resume:  # after load, which reseeds torch and numpy with the run's seed
                 torch.set_rng_state(resume["rng"]["torch"])
                 if "numpy" in resume["rng"]:
                     np.random.set_state(resume["rng"]["numpy"])
@@ -156,7 +157,7 @@ class SB3Trainer:
         else:
             self.env = VecNormalize(monitor, norm_obs=p.norm_obs, norm_reward=p.norm_reward, clip_obs=p.clip_obs,
                                     gamma=p.gamma)
-            self.model = PPO(
+            self.model = LeanPPO(
                 "MlpPolicy", self.env, learning_rate=lr, n_steps=p.steps_per_env, batch_size=p.minibatch_size,
                 n_epochs=p.epochs, gamma=p.gamma, gae_lambda=p.lmbda, clip_range=p.clip_epsilon,
                 ent_coef=p.entropy_coeff, vf_coef=p.critic_coeff, max_grad_norm=p.max_grad_norm,
