@@ -29,9 +29,9 @@ class _Box(gym.Env):
         return np.zeros(OBS, np.float32), 0.0, False, False, {}
 
 
-def _model(cls, **kw):
+def _model(cls, policy="MlpPolicy", **kw):
     """A PPO of `cls` (seed 0, the recipe's 2x64 tanh MlpPolicy) whose rollout buffer holds a fixed random rollout."""
-    m = cls("MlpPolicy", DummyVecEnv([_Box] * ENVS), n_steps=STEPS, batch_size=32, n_epochs=3, seed=0, device="cpu",
+    m = cls(policy, DummyVecEnv([_Box] * ENVS), n_steps=STEPS, batch_size=32, n_epochs=3, seed=0, device="cpu",
             policy_kwargs={"net_arch": {"pi": [64, 64], "vf": [64, 64]}, "activation_fn": torch.nn.Tanh}, **kw)
     m.set_logger(configure(None, []))
     rb, rng = m.rollout_buffer, np.random.default_rng(1)
@@ -69,10 +69,31 @@ def test_lean_update_is_sb3s_to_the_bit(kw):
         assert sb3._n_updates < 3  # the early stop was exercised
 
 
-def test_uncovered_settings_fall_back_to_sb3s_train():
-    m = _model(LeanPPO, use_sde=True)
-    assert not m._lean()
-    (sb3, _), (lean, _) = _train(_model(PPO, use_sde=True)), _train(m)
+def _halve_first_layer(module, args, out):
+    return out / 2
+
+
+@pytest.mark.parametrize("setting", ["gsde", "forward_hook", "policy_subclass"])
+def test_uncovered_settings_fall_back_to_sb3s_train(setting):
+    """What the lean path does not reproduce (gSDE; a hook or an override it would skip) runs SB3's train()."""
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    class Policy(ActorCriticPolicy):
+        def evaluate_actions(self, obs, actions):
+            values, log_prob, entropy = super().evaluate_actions(obs, actions)
+            return 2 * values, log_prob, entropy
+
+    def model(cls):
+        if setting == "gsde":
+            return _model(cls, use_sde=True)
+        m = _model(cls, policy=Policy) if setting == "policy_subclass" else _model(cls)
+        if setting == "forward_hook":
+            m.policy.mlp_extractor.policy_net[0].register_forward_hook(_halve_first_layer)
+        return m
+
+    lean = model(LeanPPO)
+    assert not lean._lean()
+    (sb3, _), (lean, _) = _train(model(PPO)), _train(lean)
     for (name, a), (_, b) in zip(sb3.policy.state_dict().items(), lean.policy.state_dict().items()):
         assert torch.equal(a, b), name
 

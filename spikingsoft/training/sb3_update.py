@@ -11,12 +11,17 @@ numpy-to-torch copies of every minibatch, module hooks, Adam's per-tensor loop),
   a resumed run's, is unchanged);
 - the diagonal Gaussian's log-probability and entropy are written out as `torch.distributions.Normal` computes
   them (log_prob = -(a - mu)^2 / (2 sigma^2) - log sigma - log sqrt(2 pi), summed over action dimensions);
-- Adam runs its multi-tensor (`foreach`) implementation and gradient clipping gets a fixed parameter list.
+- Adam runs its multi-tensor (`foreach`) implementation (on the CPU the same per-tensor operations, with less
+  Python between them; the flag stays in the optimiser's param groups and so in `sb3_model.zip`, harmlessly), and
+  gradient clipping gets a fixed parameter list.
 
-Every loss, the clip-fraction, approx-KL and the logged values are SB3's own formulas; an update's parameters
-agree with SB3's `PPO.train` on the same rollout to float32 round-off (`tests/test_sb3_update.py`). Anything
-this path does not cover (gSDE, a clipped value function, discrete actions, a target KL is covered) falls back to
-SB3's `train()` unchanged. Checkpoints are SB3's: `LeanPPO.load` reads a `PPO.save` zip and the other way round.
+Every loss, the clip-fraction, approx-KL and the logged values are SB3's own formulas, and an update's weights are
+SB3's `PPO.train`'s on the same rollout to the bit (`tests/test_sb3_update.py`). The bitwise identity depends on
+the order of the operations in `_evaluate`, which follow SB3's and torch's: change them only with that test run.
+Only what `_lean()` accepts takes this path: `MlpPolicy`'s own classes (no overridden policy, extractor, buffer or
+module hooks), a Box observation and a Box action space with the diagonal Gaussian, no gSDE, no clipped value
+function, Adam. Anything else runs SB3's `train()` unchanged. Checkpoints are SB3's: `LeanPPO.load` reads a
+`PPO.save` zip and the other way round.
 """
 
 from __future__ import annotations
@@ -28,13 +33,17 @@ import torch as th
 import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.preprocessing import preprocess_obs
+from stable_baselines3.common.torch_layers import FlattenExtractor, MlpExtractor
 from stable_baselines3.common.utils import explained_variance
 
 LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
-"""The constant `torch.distributions.Normal.log_prob` subtracts (computed as it does)."""
+"""The constant `torch.distributions.Normal.log_prob` subtracts, written as it writes it."""
 ENTROPY_0 = 0.5 + 0.5 * math.log(2 * math.pi)
-"""A unit Gaussian's entropy, as `torch.distributions.Normal.entropy` computes it (not bitwise 0.5 + LOG_SQRT_2PI)."""
+"""A unit Gaussian's entropy, written as `torch.distributions.Normal.entropy` writes it."""
 
 
 def _forward(module: th.nn.Module, x: th.Tensor) -> th.Tensor:
@@ -45,23 +54,37 @@ def _forward(module: th.nn.Module, x: th.Tensor) -> th.Tensor:
     return x
 
 
+def _hooked(module: th.nn.Module) -> bool:
+    """Whether any forward hook (on a submodule, or global) would run in `module(x)`: `_forward` skips them."""
+    from torch.nn.modules import module as mod
+
+    globals_ = (mod._global_forward_hooks, mod._global_forward_pre_hooks)
+    return any(globals_) or any(m._forward_hooks or m._forward_pre_hooks for m in module.modules())
+
+
 class LeanPPO(PPO):
     """`stable_baselines3.PPO` whose `train()` is the same update with less per-minibatch overhead (module doc)."""
 
     def _lean(self) -> bool:
         """Whether this model's update is one `train()` below reproduces (else SB3's own runs)."""
         p = self.policy
-        return (isinstance(self.action_space, spaces.Box) and isinstance(p.action_dist, DiagGaussianDistribution)
-                and not self.use_sde and self.clip_range_vf is None and p.share_features_extractor
-                and isinstance(self.observation_space, spaces.Box) and p.optimizer.__class__ is th.optim.Adam)
+        return (type(p) is ActorCriticPolicy and type(p.mlp_extractor) is MlpExtractor
+                and type(p.features_extractor) is FlattenExtractor and p.share_features_extractor
+                and type(p.action_dist) is DiagGaussianDistribution and type(self.rollout_buffer) is RolloutBuffer
+                and isinstance(self.action_space, spaces.Box) and isinstance(self.observation_space, spaces.Box)
+                and not self.use_sde and self.clip_range_vf is None and type(p.optimizer) is th.optim.Adam
+                and not any(g.get("differentiable") for g in p.optimizer.param_groups) and not _hooked(p))
 
     def _evaluate(self, obs: th.Tensor, actions: th.Tensor):
         """(values (B,), log_prob (B,), entropy (B,)) as `ActorCriticPolicy.evaluate_actions` returns them."""
         p = self.policy
-        features = p.features_extractor.forward(obs.float())
+        features = p.features_extractor.forward(preprocess_obs(obs, p.observation_space, p.normalize_images))
         mean = _forward(p.action_net, _forward(p.mlp_extractor.policy_net, features))
         values = _forward(p.value_net, _forward(p.mlp_extractor.value_net, features))
         std = th.ones_like(mean) * p.log_std.exp()  # DiagGaussianDistribution.proba_distribution
+        if bool(th.isnan(mean).any()) or not bool((std > 0).all()):  # what Normal's argument check refuses
+            raise ValueError("LeanPPO: the policy's action mean is NaN or its std is not positive (as "
+                             "torch.distributions.Normal would refuse them)")
         log_prob = (-((actions - mean) ** 2) / (2 * std**2) - std.log() - LOG_SQRT_2PI).sum(dim=1)
         entropy = (ENTROPY_0 + th.log(std)).sum(dim=1)  # its own log, as Normal.entropy's: gradients sum as SB3's
         return values.flatten(), log_prob, entropy
@@ -72,8 +95,9 @@ class LeanPPO(PPO):
         policy = self.policy
         policy.set_training_mode(True)
         self._update_learning_rate(policy.optimizer)
-        for group in policy.optimizer.param_groups:  # same Adam, multi-tensor kernels
-            group["foreach"] = True
+        for group in policy.optimizer.param_groups:  # same Adam, multi-tensor kernels (unless asked otherwise)
+            if group.get("foreach") is None:
+                group["foreach"] = True
         params = list(policy.parameters())
         clip_range = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
 
@@ -121,6 +145,8 @@ class LeanPPO(PPO):
                     approx_kl_divs.append(approx_kl_div)
                 if self.target_kl is not None and approx_kl_div > 1.5 * self.target_kl:
                     continue_training = False
+                    if self.verbose >= 1:
+                        print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl_div:.2f}")
                     break
                 policy.optimizer.zero_grad()
                 loss.backward()
