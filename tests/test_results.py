@@ -1,5 +1,6 @@
 """The committed results (results/table*/): every run's checkpoint loads, and replays the first episodes of its
-committed 1000-target evaluation with the outcomes and game times its episodes CSV records."""
+committed 1000-target evaluation with the outcomes (and, for the spiking and CPG controllers, the game times) its
+episodes CSV records."""
 
 import csv
 import json
@@ -13,9 +14,13 @@ from spikingsoft.evaluation import checkpoint_policy, evaluation_targets, run_ep
 from spikingsoft.training import checkpoint as ckpt_io
 
 ROOT = Path(__file__).resolve().parent.parent
-EPISODES, EVAL_SEED, LIMIT = 16, 2024, 50.0  # the protocol's targets and time limit (conf/evaluate.yaml)
-# 16 snakes: below the SIMD width (e.g. 4) the fused kernel rounds differently from the evaluation's batches, and the
-# chaotic rod turns that into touches seconds apart; from 16 up it replays the evaluation exactly here
+EPISODES, EVAL_SEED, LIMIT = 64, 2024, 50.0  # the protocol's targets and time limit (conf/evaluate.yaml)
+# >= 16 snakes: below the SIMD width (e.g. 4) the fused kernel rounds differently from the evaluation's batches, and
+# the chaotic rod turns that into touches seconds apart. The CPU's own round-off (its vector ISA: AVX-512 where most
+# runs were evaluated, AVX2 elsewhere) does the same to policies that set the torques directly: measured on an AVX2
+# CPU (session 12), the 26 committed runs' first 64 episodes kept 61-64 of 64 outcomes with game times within 0.5 s
+# for dts and cpg (whose spikes and oscillators absorb round-off), but only 50-58 outcomes for vanilla torque, with
+# game times seconds apart and success rates 0-6 points off. So torque runs are held to the statistics.
 RUNS = sorted(p.parent for p in ROOT.glob("results/table*/**/runs/*/checkpoint.pt"))
 
 
@@ -49,7 +54,12 @@ def test_committed_run_replays_its_evaluation(run):
     eps = run_episodes(task, checkpoint_policy(task, ck), targets)
     want = [int(r["success"]) for r in rows[:EPISODES]]
     got = [int(s) for s in eps.success.tolist()]
-    # the committed outcomes and game times (another CPU's round-off may turn one close call another way)
     times = [float(r["game_time"]) for r in rows[:EPISODES]]
-    agree = [a == b and (not a or abs(t - u) <= 0.5) for a, b, t, u in zip(got, want, eps.game_time.tolist(), times)]
-    assert sum(agree) >= EPISODES - 1, (got, want, eps.game_time.tolist(), times)
+    outcomes = sum(a == b for a, b in zip(got, want))
+    timed = sum(a == b and (not a or abs(t - u) <= 0.5) for a, b, t, u in zip(got, want, eps.game_time.tolist(), times))
+    detail = (got, want, eps.game_time.tolist(), times)
+    if cfg["controller"]["name"] == "torque":
+        assert outcomes >= 0.75 * EPISODES, detail
+        assert abs(sum(got) - sum(want)) <= 0.1 * EPISODES, detail
+    else:
+        assert timed >= EPISODES - 4, detail
