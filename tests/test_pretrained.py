@@ -87,8 +87,11 @@ def test_shipped_policy_evaluates_like_its_index_says(name, tmp_path):
     m = json.loads((tmp_path / "metrics.json").read_text())["runs"][0]["metrics"]
     got = [int(x) for x in (tmp_path / f"episodes_{entry['label']}.csv").read_text().splitlines()[1:]
            for x in [x.split(",")[3]]]
-    # the outcome of each of these episodes, as committed (a different CPU's round-off may flip a close call)
-    assert sum(a == b for a, b in zip(got, entry["first_episodes"])) >= n - 1, (got, entry["first_episodes"])
+    # the outcome of each of these episodes, as committed. A different CPU's round-off may flip a close call; a
+    # vanilla torque policy's trajectories follow the CPU's vector ISA much further (tests/test_results.py: 6-14 of
+    # 64 outcomes differ between AVX2 and AVX-512), so it is allowed two flips of 8
+    slack = 2 if entry["controller"] == "torque" else 1
+    assert sum(a == b for a, b in zip(got, entry["first_episodes"])) >= n - slack, (got, entry["first_episodes"])
     assert m["episodes"] == n
 
 

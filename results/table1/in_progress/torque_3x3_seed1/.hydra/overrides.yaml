@@ -1,4 +1,0 @@
-- controller=torque
-- snake=3x3
-- seed=1
-- ppo.snapshots=[1000000,3000000,5000000,7000000]
