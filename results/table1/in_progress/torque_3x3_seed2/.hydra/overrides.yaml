@@ -1,0 +1,3 @@
+- controller=torque
+- seed=2
+- ppo.snapshots=[1000000,3000000,5000000,7000000]
