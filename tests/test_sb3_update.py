@@ -57,10 +57,10 @@ def _train(m):
 def test_lean_update_is_sb3s_to_the_bit(kw):
     (sb3, after_sb3), (lean, after_lean) = _train(_model(PPO, **kw)), _train(_model(LeanPPO, **kw))
     assert lean._lean()
-    moved = 0.0
+    moved, start = 0.0, _model(PPO, **kw).policy.state_dict()
     for (name, a), (_, b) in zip(sb3.policy.state_dict().items(), lean.policy.state_dict().items()):
         assert torch.equal(a, b), name
-        moved = max(moved, float((a - _model(PPO, **kw).policy.state_dict()[name]).abs().max()))
+        moved = max(moved, float((a - start[name]).abs().max()))
     assert moved > 1e-4  # the update did change the weights
     for key in LOGGED:
         assert sb3.logger.name_to_value[key] == lean.logger.name_to_value[key], key

@@ -103,28 +103,24 @@ class LeanPPO(PPO):
 
         rb = self.rollout_buffer
         assert rb.full, ""
-        names = ("observations", "actions", "values", "log_probs", "advantages", "returns")
+        if not rb.generator_ready:  # RolloutBuffer.get's flattening to (n_steps * n_envs, ...), done once
+            for name in ("observations", "actions", "values", "log_probs", "advantages", "returns"):
+                rb.__dict__[name] = rb.swap_and_flatten(rb.__dict__[name])
+            rb.generator_ready = True
         n = rb.buffer_size * rb.n_envs
-        data = None
+        data = [th.as_tensor(rb.observations, device=self.device),
+                th.as_tensor(rb.actions.astype(np.float32, copy=False), device=self.device)]
+        data += [th.as_tensor(rb.__dict__[k].reshape(n), device=self.device)
+                 for k in ("log_probs", "advantages", "returns")]  # old values: unused without clip_range_vf
 
         entropy_losses, pg_losses, value_losses, clip_fractions = [], [], [], []
         continue_training = True
         for epoch in range(self.n_epochs):
             approx_kl_divs = []
-            indices = np.random.permutation(n)  # RolloutBuffer.get's draw, one per epoch
-            if data is None:
-                if not rb.generator_ready:
-                    for name in names:
-                        rb.__dict__[name] = rb.swap_and_flatten(rb.__dict__[name])
-                    rb.generator_ready = True
-                obs_t = th.as_tensor(rb.observations, device=self.device)
-                act_t = th.as_tensor(rb.actions.astype(np.float32, copy=False), device=self.device)
-                data = [obs_t, act_t] + [th.as_tensor(rb.__dict__[k].reshape(n), device=self.device)
-                                         for k in names[2:]]
-            idx_all = th.as_tensor(indices, device=self.device)
+            idx_all = th.as_tensor(np.random.permutation(n), device=self.device)  # RolloutBuffer.get's draw
             for start in range(0, n, self.batch_size):
                 idx = idx_all[start:start + self.batch_size]
-                obs, actions, _old_values, old_log_prob, advantages, returns = (t[idx] for t in data)
+                obs, actions, old_log_prob, advantages, returns = (t[idx] for t in data)
                 values, log_prob, entropy = self._evaluate(obs, actions)
                 if self.normalize_advantage and len(advantages) > 1:
                     advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
