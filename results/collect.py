@@ -7,6 +7,9 @@ vecnormalize.pkl, so `train.py resume=` continues it), logs/csv/scalars/*.csv, t
 metrics.json (that run's entry of EVAL_DIR/metrics.json, which evaluate.py wrote for all of them together, plus
 the frames of its checkpoint, which evaluate.py played, and the training wall time from its CSV logs). EVAL_DIR's table.md, metrics.json and episodes CSVs are
 copied to results/<table>/evaluation/.
+
+A RUN_DIR that is already results/<table>/runs/<NAME> (a run collected before and evaluated again with the others)
+is not copied onto itself: only its metrics.json is rewritten from the new evaluation.
 """
 
 import json
@@ -25,20 +28,25 @@ def main(argv: list[str]) -> None:
     by_ckpt = {str(Path(r["checkpoint"]).resolve().parent): r for r in summary["runs"] if r.get("checkpoint")}
     (out / "evaluation").mkdir(parents=True, exist_ok=True)
     for f in [ev / "table.md", ev / "metrics.json", *ev.glob("episodes_*.csv")]:
-        shutil.copy(f, out / "evaluation" / f.name)
+        if f.resolve() != (out / "evaluation" / f.name).resolve():
+            shutil.copy(f, out / "evaluation" / f.name)
     for spec in runs:
         src, _, name = spec.partition("=")
         src = Path(src).resolve()
         name = name or src.name
         dst = out / "runs" / name
-        (dst / "logs" / "csv").mkdir(parents=True, exist_ok=True)
-        shutil.copy(src / "checkpoint.pt", dst / "checkpoint.pt")
-        shutil.copytree(src / "logs" / "csv" / "scalars", dst / "logs" / "csv" / "scalars", dirs_exist_ok=True)
-        for extra in ("training_curves.png", "sb3_model.zip", "vecnormalize.pkl"):  # SB3's: train.py resume needs them
-            if (src / extra).exists():
-                shutil.copy(src / extra, dst / extra)
+        if str(src) not in by_ckpt:
+            sys.exit(f"collect.py: {src} is not among the checkpoints evaluated in {ev / 'metrics.json'}; "
+                     f"evaluate it there first (evaluate.py \"checkpoint=[...,{src},...]\").")
+        if dst.resolve() != src:
+            (dst / "logs" / "csv").mkdir(parents=True, exist_ok=True)
+            shutil.copy(src / "checkpoint.pt", dst / "checkpoint.pt")
+            shutil.copytree(src / "logs" / "csv" / "scalars", dst / "logs" / "csv" / "scalars", dirs_exist_ok=True)
+            for extra in ("training_curves.png", "sb3_model.zip", "vecnormalize.pkl"):  # SB3's: resume needs them
+                if (src / extra).exists():
+                    shutil.copy(src / extra, dst / extra)
         s = read_scalars(src)
-        entry = dict(by_ckpt.get(str(src), {}))
+        entry = dict(by_ckpt[str(src)])
         entry["frames"] = int(ckpt_io.load(src)["frames"])
         entry["training_seconds"] = sum(v for _, v in s.get("collect_s", [])) + sum(v for _, v in s.get("update_s", []))
         (dst / "metrics.json").write_text(json.dumps(entry, indent=2) + "\n")
