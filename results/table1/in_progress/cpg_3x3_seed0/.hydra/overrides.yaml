@@ -1,3 +1,0 @@
-- controller=cpg
-- seed=0
-- ppo.snapshots=[1000000,3000000,5000000,7000000]
