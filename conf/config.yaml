@@ -4,9 +4,10 @@ defaults:
   - controller: dts
   - snake: 3x3
   - env: default
-  - ppo: sb3       # the training recipe: sb3 (Stable-Baselines3's PPO), torchrl (ours), smoke (a minute)
+  - ppo: torchrl   # the training recipe: torchrl (TorchRL's PPO, the default), smoke (a minute), sb3 (the
+                   # Stable-Baselines3 baseline, needs pip install -e '.[sb3]'), tanh_normal (the recipe before 2026-12-17)
 
-num_envs: 256      # snakes simulated together with ppo=torchrl (the default recipe, ppo=sb3, sets 16)
+num_envs: 64       # snakes simulated together (each ppo recipe sets its own)
 device: cpu        # cpu or cuda
 dtype: float32     # float32 for speed, float64 for parity with PyElastica
 seed: 0

@@ -1,8 +1,9 @@
 # @package _global_
 # About a minute on a 2-core laptop: for the README and the tests. Eager physics (no compile wait).
 defaults:
-  - torchrl@ppo
+  - torchrl
 num_envs: 8
+threads: auto
 ppo:
   total_frames: 192
   steps_per_env: 8
@@ -10,5 +11,7 @@ ppo:
   epochs: 4
   minibatch_size: 32
   checkpoint_every: 1
+  compile: false
+  snapshots: []
 env:
   compile: false

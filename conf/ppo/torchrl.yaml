@@ -1,27 +1,41 @@
-# `ppo=torchrl`: our TorchRL PPO (Section III: separate 2x64 MLP actor and critic, 1e7 env steps); the default
-# recipe until 2026-12-16, which made results/table1 and results/table2 (dts 3x3 56.7-59.9% at 1e7 frames).
-total_frames: 10000000   # env steps over all snakes
-steps_per_env: 16        # rollout length per iteration: frames_per_batch = num_envs * steps_per_env
-time_limit: 25.0         # training episode length, s (evaluation uses env.time_limit = 50 s)
-end_at_touch: true       # training episodes end at the touch; false: they go on (and earn r2) to time_limit
-stagger_start: false     # first episodes start at a random step of the time budget (time-limit resets spread out)
-epochs: 10
-minibatch_size: 512      # at num_envs=256: 8 minibatches x 10 epochs = 80 gradient steps per iteration
-lr: 1.0e-3
-gamma: 0.99
-lmbda: 0.95
-clip_epsilon: 0.2
-entropy_coeff: 1.0e-2    # 1e-3 collapsed the policy's entropy and success fell to 2% (see README)
-critic_coeff: 0.5
-loss_critic_type: smooth_l1
-normalize_advantage: true
-max_grad_norm: 0.5
-reward_scale: 0.01       # rewards seen by PPO are scaled by this; logs show the paper's unscaled rewards
-hidden: [64, 64]
-checkpoint_every: 10     # iterations
-snapshots: [1000000, 3000000]   # frames at which a copy is kept in snapshots/ (for success-against-frames curves)
-lr_schedule: fixed       # fixed; kl: adapt lr to keep the approximate KL near desired_kl (rsl_rl's rule); linear: anneal to 0
-desired_kl: 0.01
-lr_min: 1.0e-5
-lr_max: 1.0e-2
-obs_norm: whiten         # observation normaliser: whiten (running-covariance ZCA; turns are learnt) or diag (per feature)
+# @package _global_
+# The default recipe: TorchRL's PPO (Collector, GAE, ClipPPOLoss) on SnakeEnv, with the settings that make
+# Stable-Baselines3's PPO keep learning on this task (its MlpPolicy and VecNormalize, re-built from TorchRL pieces;
+# spikingsoft/training/ppo.py). 64 snakes x 128 steps = 8192 frames per update, as SB3's 16 x 512, in a quarter of
+# the env calls. Keys shared with conf/ppo/sb3.yaml mean the same.
+num_envs: 64
+threads: 1                 # single-thread jobs: two trainings side by side use a 2-core machine best
+ppo:
+  trainer: torchrl
+  total_frames: 10000000
+  steps_per_env: 128       # rollout: num_envs x steps_per_env = 8192 frames per update
+  time_limit: 50.0         # training episode length, s (as evaluation's)
+  end_at_touch: true       # a touch ends the training episode (terminated, no bootstrap), as in evaluation
+  stagger_start: false
+  epochs: 10
+  minibatch_size: 64       # 128 minibatches x 10 epochs = 1280 gradient steps per update
+  lr: 3.0e-4
+  lr_schedule: linear      # lr x (1 - frames / total_frames), counted after each rollout (SB3's schedule)
+  lr_min: 0.0
+  desired_kl: 0.01         # only with lr_schedule=kl
+  lr_max: 1.0e-2           # only with lr_schedule=kl
+  gamma: 0.99
+  lmbda: 0.95
+  clip_epsilon: 0.2
+  entropy_coeff: 0.0       # no entropy bonus
+  critic_coeff: 0.5
+  loss_critic_type: l2     # MSE value loss
+  normalize_advantage: true  # per minibatch
+  max_grad_norm: 0.5
+  reward_norm: return      # rewards / running std of the discounted return, clipped to +-clip_reward
+  clip_reward: 10.0
+  reward_scale: 0.01       # only with reward_norm=scale
+  adam_eps: 1.0e-5
+  hidden: [64, 64]
+  distribution: gaussian   # state-independent log std, unsquashed; the controller clips to its action box
+  init: orthogonal         # gains sqrt(2) hidden, 0.01 policy head, 1 value head
+  log_std_init: 0.0
+  obs_norm: diag           # running mean/std per feature, clipped to +-10
+  compile: true            # torch.compile the minibatch loss (about a minute at the start)
+  checkpoint_every: 20     # iterations
+  snapshots: [1000000, 3000000, 5000000, 7000000]

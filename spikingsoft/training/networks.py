@@ -1,15 +1,28 @@
-"""The paper's policy: separate 2x64 MLP actor (TanhNormal over the action bounds) and critic, behind a running
-observation normaliser whose statistics are part of the policy (saved in both modules' state_dicts)."""
+"""The paper's policy: separate 2x64 MLP actor and critic behind a running observation normaliser whose statistics
+are part of the policy (saved in both modules' state_dicts).
+
+Two action distributions (`ppo.distribution`):
+- `gaussian` (the default recipe): a diagonal Gaussian whose mean is the MLP's output and whose log std is one
+  learned parameter per action dimension, independent of the state (tensordict's AddStateIndependentNormalScale),
+  as Stable-Baselines3's MlpPolicy. Samples are not squashed: the controller clips them to its action box, and PPO
+  scores the unclipped sample. The deterministic action is the mean (clipped by the controller).
+- `tanh_normal`: a TanhNormal squashed into the action bounds, its scale an MLP output (recipes before 2026-12-17).
+
+`init="orthogonal"` initialises every Linear layer orthogonally with zero bias, gains √2 for hidden layers, 0.01
+for the policy head and 1 for the value head (SB3's and CleanRL's PPO initialisation).
+"""
 
 from __future__ import annotations
 
 import torch
-from tensordict.nn import TensorDictModule
+from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule
 from torch import nn
-from torchrl.modules import MLP, NormalParamExtractor, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.modules import MLP, IndependentNormal, NormalParamExtractor, ProbabilisticActor, TanhNormal, ValueOperator
 
 
 OBS_NORMS = ("diag", "whiten")
+DISTRIBUTIONS = ("gaussian", "tanh_normal")
+INITS = ("orthogonal", "default")
 
 
 class RunningNorm(nn.Module):
@@ -72,24 +85,50 @@ class RunningNorm(nn.Module):
 
 
 def make_actor_critic(obs_dim: int, action_dim: int, low: float, high: float, hidden: list[int],
-                      dtype: torch.dtype = torch.float32, device: str | torch.device = "cpu", obs_norm: str = "diag"):
-    """(actor, critic, norm). actor: observation -> action, sample_log_prob; critic: observation -> state_value."""
+                      dtype: torch.dtype = torch.float32, device: str | torch.device = "cpu", obs_norm: str = "diag",
+                      distribution: str = "tanh_normal", init: str = "default", log_std_init: float = 0.0):
+    """(actor, critic, norm). actor: observation (B, obs_dim) -> action (B, action_dim), action_log_prob (B,);
+    critic: observation -> state_value (B, 1). Arguments after `device`: module docstring (the defaults are what
+    checkpoints written before these settings existed used)."""
+    if distribution not in DISTRIBUTIONS:
+        raise ValueError(f"distribution={distribution!r}; accepted: {', '.join(DISTRIBUTIONS)}")
     norm = RunningNorm(obs_dim, mode=obs_norm).to(device=device, dtype=dtype)
     mlp = lambda out: MLP(in_features=obs_dim, out_features=out, num_cells=hidden, activation_class=nn.Tanh,
                           device=device).to(dtype)
-    actor_net = nn.Sequential(
-        norm, mlp(2 * action_dim), NormalParamExtractor(),
-    )
-    critic_net = nn.Sequential(
-        norm, mlp(1),
-    )
+    if distribution == "gaussian":
+        policy_mlp = mlp(action_dim)
+        head = AddStateIndependentNormalScale(action_dim, scale_mapping="exp", scale_lb=1e-8,
+                                              init_value=float(log_std_init), device=device).to(dtype)
+        actor_net = nn.Sequential(norm, policy_mlp, head)
+        dist_class, dist_kwargs = IndependentNormal, {}
+    else:
+        policy_mlp = mlp(2 * action_dim)
+        actor_net = nn.Sequential(norm, policy_mlp, NormalParamExtractor())
+        dist_class, dist_kwargs = TanhNormal, {"low": low, "high": high}
+    value_mlp = mlp(1)
+    critic_net = nn.Sequential(norm, value_mlp)
+    if init == "orthogonal":
+        orthogonal_init(policy_mlp, head_gain=0.01)
+        orthogonal_init(value_mlp, head_gain=1.0)
+    elif init != "default":
+        raise ValueError(f"init={init!r}; accepted: {', '.join(INITS)}")
     actor = ProbabilisticActor(
         TensorDictModule(actor_net, in_keys=["observation"], out_keys=["loc", "scale"]),
-        in_keys=["loc", "scale"], out_keys=["action"], distribution_class=TanhNormal,
-        distribution_kwargs={"low": low, "high": high}, return_log_prob=True,
+        in_keys=["loc", "scale"], out_keys=["action"], distribution_class=dist_class,
+        distribution_kwargs=dist_kwargs, return_log_prob=True,
     )
     critic = ValueOperator(critic_net, in_keys=["observation"])
     return actor, critic, norm
+
+
+@torch.no_grad()
+def orthogonal_init(net: nn.Module, head_gain: float, hidden_gain: float = 2.0**0.5) -> None:
+    """Orthogonal weights and zero biases for every Linear layer of `net`: `hidden_gain` for all but the last,
+    `head_gain` for the last."""
+    linears = [m for m in net.modules() if isinstance(m, nn.Linear)]
+    for i, layer in enumerate(linears):
+        nn.init.orthogonal_(layer.weight, gain=head_gain if i == len(linears) - 1 else hidden_gain)
+        nn.init.zeros_(layer.bias)
 
 
 def trained_actor(task, run_cfg: dict, actor_state: dict):
@@ -98,6 +137,7 @@ def trained_actor(task, run_cfg: dict, actor_state: dict):
     lo, hi = task.controller.action_bounds
     ppo = run_cfg.get("ppo", {})
     actor, _, _ = make_actor_critic(task.obs_dim, task.action_dim, lo, hi, list(ppo.get("hidden", [64, 64])),
-                                    task.dtype, task.device, obs_norm=ppo.get("obs_norm", "diag"))
+                                    task.dtype, task.device, obs_norm=ppo.get("obs_norm", "diag"),
+                                    distribution=ppo.get("distribution", "tanh_normal"))
     actor.load_state_dict(actor_state)
     return actor.eval()

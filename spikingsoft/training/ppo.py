@@ -1,9 +1,15 @@
-"""PPO on the batched snake env with TorchRL's Collector, GAE, ClipPPOLoss and replay buffer.
+"""PPO on the batched snake env with TorchRL's Collector, GAE and ClipPPOLoss: `python train.py`.
 
-One iteration: collect num_envs x steps_per_env frames with the stochastic policy, compute GAE, run `epochs`
-passes of minibatch updates, update the observation normaliser, log, and checkpoint every `checkpoint_every`
-iterations and at the end. Resuming restores networks, optimiser, normaliser, RNG states and counters; the
-envs restart fresh episodes.
+One iteration: collect num_envs x steps_per_env frames with the stochastic policy, scale the rewards (by the
+running std of the discounted return, or by a fixed factor), compute GAE, run `epochs` passes of minibatch
+updates, update the observation normaliser, log, and checkpoint every `checkpoint_every` iterations and at the
+end. Resuming restores networks, optimiser, normalisers, RNG states and counters; the envs restart fresh episodes.
+
+The default recipe (conf/ppo/torchrl.yaml) is PPO as Stable-Baselines3 runs it, in TorchRL: a state-independent
+Gaussian with orthogonal initialisation, observations by running mean/std clipped at 10, rewards by the running std
+of the discounted return, MSE value loss, Adam eps 1e-5, no entropy bonus, lr 3e-4 annealed linearly to 0, 50 s
+episodes, 8192 frames per update in minibatches of 64 for 10 epochs. `ppo.compile` compiles the minibatch loss
+(forward and backward) with torch.compile: one gradient step of the 2x64 networks then costs about half.
 """
 
 from __future__ import annotations
@@ -16,8 +22,6 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 from torchrl.collectors import Collector
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
 from torchrl.envs import RewardSum, TransformedEnv
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
@@ -28,7 +32,9 @@ from ..env import SnakeEnv
 from ..errors import ConfigError
 from ..settings import from_dict, whole_number
 from . import checkpoint as ckpt_io
-from .networks import OBS_NORMS, make_actor_critic
+from .networks import DISTRIBUTIONS, INITS, OBS_NORMS, make_actor_critic
+from .flat_params import flatten_parameters
+from .reward_norm import ReturnNorm
 
 log = logging.getLogger(__name__)
 
@@ -42,39 +48,60 @@ CRITIC_LOSSES = ("l1", "l2", "smooth_l1")
 LR_SCHEDULES = ("fixed", "kl", "linear")
 """PPOConfig.lr_schedule values."""
 
+REWARD_NORMS = ("return", "scale")
+"""PPOConfig.reward_norm values."""
+
+BEFORE_RECIPE_KEYS = {"distribution": "tanh_normal", "init": "default", "adam_eps": 1e-8, "reward_norm": "scale",
+                      "log_std_init": 0.0, "compile": False}
+"""What a run whose config lacks these keys (written before 2026-12-17) trained with: its checkpoint resumes and
+plays as it was trained."""
+
 
 @dataclass(frozen=True)
 class PPOConfig:
     trainer: str = "torchrl"
     """This recipe; `sb3` is Stable-Baselines3's (training.sb3_trainer.SB3Config, conf/ppo/sb3.yaml)."""
     total_frames: int = 10_000_000
-    steps_per_env: int = 16
-    time_limit: float = 25.0
+    steps_per_env: int = 128
+    time_limit: float = 50.0
     end_at_touch: bool = True
     """Training episodes end at the touch (as evaluation's do); False: they go on to time_limit (TaskConfig)."""
     stagger_start: bool = False
     """The first training episode of each snake starts at a random step of its time budget (TaskConfig)."""
     epochs: int = 10
-    minibatch_size: int = 512
-    lr: float = 1e-3
-    lr_schedule: str = "fixed"
+    minibatch_size: int = 64
+    lr: float = 3e-4
+    lr_schedule: str = "linear"
     """`fixed`, or `kl`: after every minibatch step the learning rate is divided by 1.5 when the policy's
     approximate KL from the behaviour policy exceeds 2·desired_kl and multiplied by 1.5 below desired_kl/2, within
     [lr_min, lr_max] (rsl_rl's adaptive schedule); `linear`: lr · (1 − frames / total_frames) at each
     iteration, not below lr_min (CleanRL's annealing)."""
     desired_kl: float = 0.01
-    lr_min: float = 1e-5
+    lr_min: float = 0.0
     lr_max: float = 1e-2
     gamma: float = 0.99
     lmbda: float = 0.95
     clip_epsilon: float = 0.2
-    entropy_coeff: float = 1e-2
+    entropy_coeff: float = 0.0
     critic_coeff: float = 0.5
-    loss_critic_type: str = "smooth_l1"
+    loss_critic_type: str = "l2"
     normalize_advantage: bool = True
     max_grad_norm: float = 0.5
+    reward_norm: str = "return"
+    """`return`: rewards divided by the running std of the discounted return, clipped to ±clip_reward
+    (reward_norm.ReturnNorm); `scale`: multiplied by reward_scale."""
     reward_scale: float = 0.01
+    clip_reward: float = 10.0
+    adam_eps: float = 1e-5
     hidden: tuple[int, ...] = (64, 64)
+    distribution: str = "gaussian"
+    """The actor's action distribution (networks.make_actor_critic): `gaussian` or `tanh_normal`."""
+    init: str = "orthogonal"
+    """Linear-layer initialisation: `orthogonal` (gains √2, 0.01 policy head, 1 value head) or `default` (torch's)."""
+    log_std_init: float = 0.0
+    """The Gaussian's initial log std, in the controller's action units (learned after)."""
+    compile: bool = False
+    """torch.compile the minibatch loss (about a minute of compiling at the start; conf/ppo/torchrl.yaml sets it)."""
     obs_norm: str = "diag"
     """Observation normaliser (networks.RunningNorm): `diag` or `whiten`. The dataclass default is what
     checkpoints written before this setting existed used; conf/ppo/torchrl.yaml sets the recipe's choice."""
@@ -84,16 +111,27 @@ class PPOConfig:
     iteration at or past each), for success-against-frames curves."""
 
     @classmethod
-    def from_dict(cls, d: dict) -> "PPOConfig":
+    def from_dict(cls, d: dict, checkpoint: bool = False) -> "PPOConfig":
+        """The recipe `d` describes (cfg["ppo"]); `checkpoint`: d is a saved run's, so keys it lacks take the
+        values runs used before they existed (BEFORE_RECIPE_KEYS), not today's defaults."""
+        if checkpoint:
+            d = {**BEFORE_RECIPE_KEYS, **d}
         c = from_dict(cls, d, "ppo")
         check_settings(c, whole=("total_frames", "steps_per_env", "epochs", "minibatch_size", "checkpoint_every"),
-                       positive=("lr", "time_limit", "reward_scale", "clip_epsilon", "max_grad_norm"),
+                       positive=("lr", "time_limit", "reward_scale", "clip_epsilon", "max_grad_norm", "clip_reward",
+                                 "adam_eps"),
                        nonnegative=("entropy_coeff", "critic_coeff"), schedules=LR_SCHEDULES)
+        for key, accepted in (("distribution", DISTRIBUTIONS), ("init", INITS), ("reward_norm", REWARD_NORMS)):
+            if getattr(c, key) not in accepted:
+                raise ConfigError(f"ppo.{key}={getattr(c, key)!r} is not valid; accepted: {', '.join(accepted)}.")
+        if not (isinstance(c.log_std_init, (int, float)) and -5.0 <= c.log_std_init <= 5.0):
+            raise ConfigError(f"ppo.log_std_init={c.log_std_init!r} is not valid: it must be a number in [-5, 5] "
+                              "(the natural log of the initial action std).")
         if c.obs_norm not in OBS_NORMS:
             raise ConfigError(f"ppo.obs_norm={c.obs_norm!r} is not valid; accepted: {', '.join(OBS_NORMS)}.")
-        if not 0 < c.lr_min <= c.lr_max:
+        if not 0 <= c.lr_min <= c.lr_max or (c.lr_schedule == "kl" and c.lr_min == 0):
             raise ConfigError(f"ppo.lr_min={c.lr_min} and ppo.lr_max={c.lr_max} are not valid: they need "
-                              "0 < lr_min <= lr_max.")
+                              "0 <= lr_min <= lr_max (0 < lr_min with lr_schedule=kl).")
         if not c.desired_kl > 0:
             raise ConfigError(f"ppo.desired_kl={c.desired_kl!r} is not valid: it must be positive.")
         if c.loss_critic_type not in CRITIC_LOSSES:
@@ -132,7 +170,7 @@ class Trainer:
     def __init__(self, cfg: dict, run_dir: str | Path, resume: dict | None = None):
         self.cfg = cfg
         self.run_dir = Path(run_dir)
-        self.ppo = PPOConfig.from_dict(cfg.get("ppo", {}))
+        self.ppo = PPOConfig.from_dict(cfg.get("ppo", {}), checkpoint=resume is not None)
         seed = whole_number(cfg.get("seed", 0), "seed")
         self._check_memory(cfg)
         torch.manual_seed(seed)
@@ -143,15 +181,21 @@ class Trainer:
         lo, hi = self.task.controller.action_bounds
         self.actor, self.critic, self.norm = make_actor_critic(
             self.task.obs_dim, self.task.action_dim, lo, hi, list(self.ppo.hidden), self.task.dtype, self.task.device,
-            obs_norm=self.ppo.obs_norm,
+            obs_norm=self.ppo.obs_norm, distribution=self.ppo.distribution, init=self.ppo.init,
+            log_std_init=self.ppo.log_std_init,
         )
         self.loss = ClipPPOLoss(
-            self.actor, self.critic, clip_epsilon=self.ppo.clip_epsilon, entropy_coeff=self.ppo.entropy_coeff,
-            critic_coeff=self.ppo.critic_coeff, loss_critic_type=self.ppo.loss_critic_type,
-            normalize_advantage=self.ppo.normalize_advantage,
+            self.actor, self.critic, clip_epsilon=self.ppo.clip_epsilon, entropy_bonus=self.ppo.entropy_coeff > 0,
+            entropy_coeff=self.ppo.entropy_coeff, critic_coeff=self.ppo.critic_coeff,
+            loss_critic_type=self.ppo.loss_critic_type, normalize_advantage=self.ppo.normalize_advantage,
         )
         self.gae = GAE(gamma=self.ppo.gamma, lmbda=self.ppo.lmbda, value_network=self.critic, average_gae=False)
-        self.optim = torch.optim.Adam(self.loss.parameters(), lr=self.ppo.lr, fused=True)
+        self.flat = flatten_parameters(list(self.loss.parameters()))
+        self.optim = torch.optim.Adam([self.flat], lr=self.ppo.lr, eps=self.ppo.adam_eps, fused=True)
+        self.reward_norm = (ReturnNorm(self.task.num_envs, self.ppo.gamma, clip=self.ppo.clip_reward)
+                            if self.ppo.reward_norm == "return" else None)
+        self._loss = torch.compile(self.loss) if self.ppo.compile else self.loss  # compiled: the module, not a
+        # bound method of the trainer (dynamo then re-reads the loss's parameter TensorDicts on every call)
         self.iteration, self.frames = 0, 0
         if resume is not None:
             self._restore(resume)
@@ -180,6 +224,7 @@ class Trainer:
             "actor": self.actor.state_dict(),
             "critic": self.critic.state_dict(),
             "optimizer": self.optim.state_dict(),
+            **({"reward_norm": self.reward_norm.state_dict()} if self.reward_norm is not None else {}),
             "rng": {"torch": torch.get_rng_state(), "task": self.task.generator.get_state()},
         }
 
@@ -195,7 +240,9 @@ class Trainer:
     def _restore(self, ck: dict) -> None:
         self.actor.load_state_dict(ck["actor"])
         self.critic.load_state_dict(ck["critic"])
-        self.optim.load_state_dict(ck["optimizer"])
+        self.optim.load_state_dict(flat_adam_state(ck["optimizer"]))
+        if self.reward_norm is not None:
+            self.reward_norm.load_state_dict(ck["reward_norm"])
         torch.set_rng_state(ck["rng"]["torch"])
         self.task.generator.set_state(ck["rng"]["task"])
         self.iteration, self.frames = int(ck["iteration"]), int(ck["frames"])
@@ -213,17 +260,13 @@ class Trainer:
         collector = Collector(self.env, self.actor, frames_per_batch=self.frames_per_batch,
                               total_frames=-(-remaining // self.frames_per_batch) * self.frames_per_batch,
                               auto_register_policy_transforms=False)
-        buffer = TensorDictReplayBuffer(
-            storage=LazyTensorStorage(self.frames_per_batch, device=self.task.device),
-            sampler=SamplerWithoutReplacement(), batch_size=min(self.ppo.minibatch_size, self.frames_per_batch),
-        )
         bar = _progress(self.ppo.total_frames, self.frames, progress)
         metrics: dict = {}
         t_collect = time.perf_counter()
         for data in collector:
             collect_s = time.perf_counter() - t_collect
             t0 = time.perf_counter()
-            metrics = self._update(data, buffer)
+            metrics = self._update(data)
             update_s = time.perf_counter() - t0
             self.iteration += 1
             self.frames += data.numel()
@@ -246,7 +289,7 @@ class Trainer:
         logger.close()
         return metrics
 
-    def _update(self, data: TensorDict, buffer: TensorDictReplayBuffer) -> dict:
+    def _update(self, data: TensorDict) -> dict:
         nxt = data["next"]
         done = nxt["done"].squeeze(-1)
         episodes = int(done.sum())
@@ -260,34 +303,52 @@ class Trainer:
             "silence_rate": nxt["silence"].mean().item(),
         }
         train = data.exclude("episode_reward", ("next", "episode_reward"))
-        train.set(("next", "reward"), nxt["reward"] * self.ppo.reward_scale)
+        if self.reward_norm is not None:  # data is (num_envs, steps_per_env): time along dim 1
+            scaled = self.reward_norm(nxt["reward"].squeeze(-1), done).unsqueeze(-1)
+            stats["reward_scale"] = 1.0 / self.reward_norm.scale
+        else:
+            scaled = nxt["reward"] * self.ppo.reward_scale
+        train.set(("next", "reward"), scaled)
         with torch.no_grad():
             self.gae(train)
-        buffer.empty()
-        buffer.extend(train.select(*LOSS_KEYS).reshape(-1))  # only what the loss reads: sampling stays cheap
-        sums: dict[str, float] = {}
-        n = 0
-        if self.ppo.lr_schedule == "linear":
-            self._set_lr(max(self.ppo.lr_min, self.ppo.lr * (1.0 - self.frames / self.ppo.total_frames)))
-        for _ in range(self.ppo.epochs):
-            for _ in range(max(1, len(buffer) // buffer._batch_size)):
-                mb = buffer.sample()
-                out = self.loss(mb)
-                loss = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
-                self.optim.zero_grad()
+        flat = train.select(*LOSS_KEYS).reshape(-1)  # only what the loss reads: shuffling stays cheap
+        mb_size = min(self.ppo.minibatch_size, flat.numel())
+        if self.ppo.lr_schedule == "linear":  # SB3's progress_remaining, counted after this rollout
+            frames = self.frames + data.numel()
+            self._set_lr(max(self.ppo.lr_min, self.ppo.lr * (1.0 - frames / self.ppo.total_frames)))
+        logged: list[torch.Tensor] = []
+        for _ in range(self.ppo.epochs):  # each epoch: every frame once, in a new random order (the last
+            shuffled = flat[torch.randperm(flat.numel(), device=flat.device)]  # partial minibatch dropped)
+            for i in range(flat.numel() // mb_size):
+                loss, parts = self._minibatch_loss(shuffled[i * mb_size:(i + 1) * mb_size])
+                self.flat.grad.zero_()  # the layers' grads are views of it (flat_params)
                 loss.backward()
-                torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.ppo.max_grad_norm)
+                torch.nn.utils.clip_grad_norm_(self.flat, self.ppo.max_grad_norm)
                 self.optim.step()
-                for k in ("loss_objective", "loss_critic", "loss_entropy", "entropy", "kl_approx"):
-                    if k in out.keys():
-                        sums[k] = sums.get(k, 0.0) + out[k].mean().item()
+                logged.append(parts)
                 if self.ppo.lr_schedule == "kl":
-                    self._adapt_lr(out["kl_approx"].mean().item())
-                n += 1
+                    self._adapt_lr(parts[-1].item())
         self.norm.update(data["observation"])
-        stats.update({k: v / n for k, v in sums.items()})
+        means = torch.stack(logged).mean(0).tolist()
+        stats.update(zip(self._logged_keys(), means))
+        if self.ppo.distribution == "gaussian":
+            stats["std"] = self.actor.module[0].module[-1].state_independent_scale.exp().mean().item()
         stats["lr"] = self.optim.param_groups[0]["lr"]
         return stats
+
+    def _logged_keys(self) -> tuple[str, ...]:
+        """What `_minibatch_loss` returns in `parts`, in order (kl_approx last)."""
+        ent = ("loss_entropy", "entropy") if self.ppo.entropy_coeff > 0 else ()
+        return ("loss_objective", "loss_critic", *ent, "clip_fraction", "kl_approx")
+
+    def _minibatch_loss(self, mb: TensorDict) -> tuple[torch.Tensor, torch.Tensor]:
+        """ClipPPOLoss on one minibatch: (the total loss to minimise, the logged parts stacked, detached)."""
+        out = self._loss(mb)
+        loss = out["loss_objective"] + out["loss_critic"]
+        if "loss_entropy" in out.keys():
+            loss = loss + out["loss_entropy"]
+        parts = torch.stack([out[k].detach().mean().to(loss.dtype) for k in self._logged_keys()])
+        return loss, parts
 
     def _adapt_lr(self, kl: float) -> None:
         """rsl_rl's adaptive learning rate from the approximate KL of the last minibatch (PPOConfig.lr_schedule)."""
@@ -301,6 +362,20 @@ class Trainer:
     def _set_lr(self, lr: float) -> None:
         for group in self.optim.param_groups:
             group["lr"] = lr
+
+
+def flat_adam_state(state: dict) -> dict:
+    """An Adam state_dict over the flat parameter (flat_params): as saved, or, from a checkpoint written when Adam
+    held one tensor per layer (in the same order), those tensors' moments concatenated."""
+    group = state["param_groups"][0]
+    if len(state["param_groups"]) == 1 and len(group["params"]) == 1:
+        return state
+    ids = [i for g in state["param_groups"] for i in g["params"]]
+    per = [state["state"][i] for i in ids]
+    merged = {"step": per[0]["step"].clone()}
+    for k in ("exp_avg", "exp_avg_sq"):
+        merged[k] = torch.cat([m[k].reshape(-1) for m in per])
+    return {"state": {0: merged}, "param_groups": [{**group, "params": [0]}]}
 
 
 def _progress(total: int, initial: int, enabled: bool):
