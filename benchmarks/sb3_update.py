@@ -37,7 +37,7 @@ def main() -> None:
 
     from spikingsoft.config import set_threads
     from spikingsoft.training.run import make_trainer
-    from spikingsoft.training.sb3_update import LeanPPO
+    from spikingsoft.sb3.lean_ppo import LeanPPO
 
     cfg = compose(["ppo=sb3", *args.overrides])
     threads = set_threads(cfg)

@@ -174,10 +174,10 @@ def actor_policy(actor, sample: bool = False) -> Policy:
 
 def checkpoint_policy(task: TargetReaching, ck: dict, sample: bool = False) -> Policy:
     """The policy of a loaded checkpoint for `task`: a train.py actor or an exported Stable-Baselines3 policy
-    (`policy_format` "sb3", see `spikingsoft.sb3_policy`); its deterministic action (the TanhNormal's mode, SB3's
+    (`policy_format` "sb3", see `spikingsoft.sb3.policy`); its deterministic action (the TanhNormal's mode, SB3's
     clipped mean), or with `sample` draws from its action distribution (torch's global generator)."""
     if ck.get("policy_format", "torchrl") == "sb3":
-        from . import sb3_policy
+        from .sb3 import policy as sb3_policy
 
         return sb3_policy.policy(sb3_policy.actor_from_state(task, ck["config"], ck["actor"]), sample)
     from .training.networks import trained_actor

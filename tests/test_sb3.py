@@ -13,7 +13,7 @@ from snake_shapes import straight  # noqa: E402
 from spikingsoft.config import build_task  # noqa: E402
 from spikingsoft.evaluation import checkpoint_policy, evaluation_targets, run_episodes  # noqa: E402
 from spikingsoft.sb3 import SnakeVecEnv  # noqa: E402
-from spikingsoft.sb3_policy import export_checkpoint  # noqa: E402
+from spikingsoft.sb3.policy import export_checkpoint  # noqa: E402
 from spikingsoft.training import checkpoint as ckpt_io  # noqa: E402
 
 SHORT = {"control_hz": 20.0, "time_limit": 0.15}  # 3 steps of 50 substeps

@@ -17,7 +17,7 @@ from spikingsoft.gym_env import compose_config  # noqa: E402
 from spikingsoft.training import checkpoint as ckpt_io  # noqa: E402
 from spikingsoft.training.logs import read_scalars  # noqa: E402
 from spikingsoft.training.run import make_trainer  # noqa: E402
-from spikingsoft.training.sb3_trainer import SB3Config  # noqa: E402
+from spikingsoft.sb3.trainer import SB3Config  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -93,26 +93,21 @@ def test_gsde_trains_exports_its_mean_and_refuses_sampled_play(tmp_path):
 
 
 def test_linear_schedule_reaches_lr_min():
-    from spikingsoft.training.sb3_trainer import LinearLR
+    from spikingsoft.sb3.trainer import LinearLR
 
     lr = LinearLR(3e-4, 1e-5, linear=True)
     assert lr(1.0) == pytest.approx(3e-4) and lr(0.5) == pytest.approx(1.5e-4) and lr(0.0) == pytest.approx(1e-5)
     assert LinearLR(3e-4)(0.1) == pytest.approx(3e-4)
 
 
-def test_sb3_is_the_default_recipe_and_torchrl_a_choice():
-    cfg = compose_config("dts", "3x3")
+def test_ppo_sb3_composes_sb3s_recipe():
+    cfg = compose_config("dts", "3x3", ["ppo=sb3"])
     assert cfg["num_envs"] == 16 and cfg["ppo"]["trainer"] == "sb3" and cfg["threads"] == 1
     c = SB3Config.from_dict(cfg["ppo"])
     assert (c.steps_per_env, c.minibatch_size, c.epochs, c.lr, c.lr_schedule, c.lr_min, c.entropy_coeff,
             c.time_limit, c.target_kl) == (512, 64, 10, 3e-4, "linear", 0.0, 0.0, 50.0, None)
     assert c.snapshots == (1_000_000, 3_000_000)
     assert dataclasses.replace(c, snapshots=()) == SB3Config()  # the dataclass's defaults are the config's
-    torchrl = compose_config("dts", "3x3", ["ppo=torchrl"])
-    assert torchrl["num_envs"] == 256 and torchrl["ppo"].get("trainer", "torchrl") == "torchrl"
-    assert torchrl["threads"] == "auto"
-    smoke = compose_config("dts", "3x3", ["ppo=smoke"])
-    assert smoke["ppo"]["obs_norm"] == "whiten" and smoke["ppo"]["total_frames"] == 192
 
 
 @pytest.mark.parametrize("patch, needle", [

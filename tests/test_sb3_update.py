@@ -11,7 +11,7 @@ from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.logger import configure  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
 
-from spikingsoft.training.sb3_update import LeanPPO  # noqa: E402
+from spikingsoft.sb3.lean_ppo import LeanPPO  # noqa: E402
 
 OBS, ACT, ENVS, STEPS = 23, 6, 4, 64   # the dts 3x3 observation and action sizes; a small rollout
 LOGGED = ("train/entropy_loss", "train/policy_gradient_loss", "train/value_loss", "train/approx_kl",

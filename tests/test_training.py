@@ -47,7 +47,7 @@ def test_smoke_run_writes_checkpoint_and_logs(tmp_path):
 
 def test_snapshots_are_kept_at_their_frame_marks_and_whitening_trains(tmp_path):
     cfg = tiny_cfg(total=48)
-    cfg["ppo"].update(snapshots=[16, 40], obs_norm="whiten", lr_schedule="kl")
+    cfg["ppo"].update(snapshots=[16, 40], obs_norm="whiten", lr_schedule="kl", lr_min=1e-5)
     Trainer(cfg, tmp_path).train(progress=False)
     # 16 frames per iteration: mark 16 is passed by iteration 1 (16 frames), mark 40 by iteration 3 (48 frames)
     assert sorted(p.name for p in (tmp_path / "snapshots").iterdir()) == ["checkpoint_16.pt", "checkpoint_48.pt"]
@@ -62,7 +62,8 @@ def test_linear_lr_schedule_anneals_with_frames(tmp_path):
     cfg["ppo"].update(lr_schedule="linear", lr=3e-3)
     Trainer(cfg, tmp_path).train(progress=False)
     lrs = [v for _, v in read_scalars(tmp_path)["lr"]]
-    assert lrs == pytest.approx([3e-3, 3e-3 * 32 / 48, 3e-3 * 16 / 48])  # 16 frames per iteration, before each
+    # 16 frames per iteration, counted after each rollout (SB3's progress_remaining): the last update runs at 0
+    assert lrs == pytest.approx([3e-3 * 32 / 48, 3e-3 * 16 / 48, 0.0])
 
 
 def test_resume_continues_and_same_seed_reproduces(tmp_path):

@@ -14,6 +14,7 @@ episodes, 8192 frames per update in minibatches of 64 for 10 epochs. `ppo.compil
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass
@@ -60,7 +61,7 @@ plays as it was trained."""
 @dataclass(frozen=True)
 class PPOConfig:
     trainer: str = "torchrl"
-    """This recipe; `sb3` is Stable-Baselines3's (training.sb3_trainer.SB3Config, conf/ppo/sb3.yaml)."""
+    """This recipe; `sb3` is Stable-Baselines3's (spikingsoft.sb3.trainer.SB3Config, conf/ppo/sb3.yaml)."""
     total_frames: int = 10_000_000
     steps_per_env: int = 128
     time_limit: float = 50.0
@@ -105,7 +106,7 @@ class PPOConfig:
     obs_norm: str = "diag"
     """Observation normaliser (networks.RunningNorm): `diag` or `whiten`. The dataclass default is what
     checkpoints written before this setting existed used; conf/ppo/torchrl.yaml sets the recipe's choice."""
-    checkpoint_every: int = 10
+    checkpoint_every: int = 20
     snapshots: tuple[int, ...] = ()
     """Frame counts at which a copy of the checkpoint is kept as snapshots/checkpoint_<frames>.pt (the first
     iteration at or past each), for success-against-frames curves."""
@@ -142,7 +143,7 @@ class PPOConfig:
 
 def check_settings(c, whole: tuple[str, ...], positive: tuple[str, ...], nonnegative: tuple[str, ...],
                    schedules: tuple[str, ...], where: str = "") -> None:
-    """The checks both recipes' settings share (PPOConfig, sb3_trainer.SB3Config): each refusal one sentence
+    """The checks both recipes' settings share (PPOConfig, spikingsoft.sb3.trainer.SB3Config): each refusal one sentence
     naming the key, its value and what is accepted (`where`: appended to "is not valid", e.g. " with ppo=sb3")."""
     for k in whole:
         whole_number(getattr(c, k), f"ppo.{k}", 1)
@@ -168,9 +169,12 @@ class Trainer:
     """Builds everything from a resolved config dict and trains into `run_dir`."""
 
     def __init__(self, cfg: dict, run_dir: str | Path, resume: dict | None = None):
-        self.cfg = cfg
         self.run_dir = Path(run_dir)
         self.ppo = PPOConfig.from_dict(cfg.get("ppo", {}), checkpoint=resume is not None)
+        # the checkpoint keeps every setting, so a resume or an evaluation rebuilds this recipe whatever the defaults
+        # of the day
+        self.cfg = {**cfg, "ppo": {k: list(v) if isinstance(v, tuple) else v
+                                   for k, v in dataclasses.asdict(self.ppo).items()}}
         seed = whole_number(cfg.get("seed", 0), "seed")
         self._check_memory(cfg)
         torch.manual_seed(seed)

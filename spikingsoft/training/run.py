@@ -45,7 +45,10 @@ def make_trainer(cfg: dict, run_dir: Path, resume: dict | None = None):
                           "benchmarks/sb3_compare.py, not a train.py run: evaluate.py plays it, train.py cannot "
                           "continue it.")
     if name == "sb3":
-        from .sb3_trainer import SB3Trainer
+        from ..sb3 import require_sb3
+
+        require_sb3("ppo=sb3")
+        from ..sb3.trainer import SB3Trainer
 
         return SB3Trainer(cfg, run_dir, resume=resume)
     from .ppo import Trainer

@@ -1,6 +1,6 @@
 """PPO by Stable-Baselines3 (`train.py ppo=sb3`, the default recipe): the paper's library, in our run folder.
 
-The run trains SB3's `PPO("MlpPolicy")` (as `spikingsoft.training.sb3_update.LeanPPO`: SB3's update to the bit, with
+The run trains SB3's `PPO("MlpPolicy")` (as `spikingsoft.sb3.lean_ppo.LeanPPO`: SB3's update to the bit, with
 less overhead per minibatch; conf/ppo/sb3.yaml: SB3's documented defaults but n_steps 512 and a linear lr schedule; separate 2x64 tanh actor and critic, a diagonal Gaussian with a
 state-independent log std, actions clipped to the controller's box) on the batched snake through
 `spikingsoft.sb3.SnakeVecEnv`, under `VecMonitor` and `VecNormalize` (running observation mean/std, clipped to
@@ -8,7 +8,7 @@ state-independent log std, actions clipped to the controller's box) on the batch
 num_envs x steps_per_env frames, then `epochs` passes of minibatches of `minibatch_size`.
 
 The run folder has what a torchrl run has, so evaluate.py, the figures and `train.py resume=RUN` treat both alike:
-`checkpoint.pt` (the policy exported by `spikingsoft.sb3_policy.export_checkpoint`, plus the run's config, frames,
+`checkpoint.pt` (the policy exported by `spikingsoft.sb3.policy.export_checkpoint`, plus the run's config, frames,
 iteration and RNG states), `logs/csv/scalars/<metric>.csv` (episode_reward, success_rate, destruction_rate,
 silence_rate, step_reward: the paper's unscaled rewards; fps, collect_s, update_s, lr; entropy, loss_objective,
 loss_critic, kl_approx, clip_fraction, std from SB3's update), `snapshots/`, `training_curves.png`; and SB3's own
@@ -29,7 +29,7 @@ import torch
 from ..config import build_task
 from ..errors import ConfigError
 from ..settings import from_dict, whole_number
-from . import checkpoint as ckpt_io
+from ..training import checkpoint as ckpt_io
 
 log = logging.getLogger(__name__)
 
@@ -88,7 +88,7 @@ class SB3Config:
 
     @classmethod
     def from_dict(cls, d: dict) -> "SB3Config":
-        from .ppo import check_settings
+        from ..training.ppo import check_settings
 
         c = from_dict(cls, d, "ppo")
         check_settings(c, whole=("total_frames", "steps_per_env", "epochs", "minibatch_size", "checkpoint_every"),
@@ -126,8 +126,8 @@ class SB3Trainer:
     def __init__(self, cfg: dict, run_dir: str | Path, resume: dict | None = None):
         from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-        from ..sb3 import SnakeVecEnv
-        from .sb3_update import LeanPPO
+        from .lean_ppo import LeanPPO
+        from .vec_env import SnakeVecEnv
 
         self.cfg = {k: v for k, v in cfg.items() if k != "sb3"}  # "sb3": the exported layout, rewritten on save
         self.run_dir = Path(run_dir)
@@ -172,7 +172,7 @@ class SB3Trainer:
     # --- checkpoints ---------------------------------------------------------------------------------------------
     def save(self, path: Path | None = None) -> Path:
         """SB3's model and normaliser, then the exported checkpoint (atomically, in that order)."""
-        from ..sb3_policy import export_checkpoint
+        from .policy import export_checkpoint
 
         if path is None:
             ckpt_io.write_atomic(self.run_dir / MODEL, self.model.save)
@@ -188,8 +188,8 @@ class SB3Trainer:
         """Train until total_frames; returns the last iteration's metrics."""
         from stable_baselines3.common.callbacks import BaseCallback
 
-        from .logs import RunLogger
-        from .ppo import _progress
+        from ..training.logs import RunLogger
+        from ..training.ppo import _progress
 
         remaining = self.ppo.total_frames - self.frames
         if remaining <= 0:

@@ -23,8 +23,8 @@ from typing import Any, Sequence
 import numpy as np
 import torch
 
-from .gym_env import INFO_KEYS, batch_infos, make_task, spaces, to_numpy
-from .task import TargetReaching
+from ..gym_env import INFO_KEYS, batch_infos, make_task, spaces, to_numpy
+from ..task import TargetReaching
 
 try:
     from stable_baselines3.common.vec_env import VecEnv

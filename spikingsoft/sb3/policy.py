@@ -62,13 +62,13 @@ def actor_from_state(task, cfg: dict, state: dict) -> SB3Actor:
 def policy(actor: SB3Actor, sample: bool = False):
     """`act(obs) -> action` (torch, no grad) of an exported actor: its clipped mean, or a clipped sample."""
     if sample and not bool(torch.isfinite(actor.log_std).all()):  # no per-action std was exported
-        from .errors import ConfigError
+        from ..errors import ConfigError
 
         if getattr(actor, "exploration", "gaussian") == "gsde":
             raise ConfigError("this SB3 checkpoint explored with gSDE (ppo.use_sde=true), whose state-dependent noise "
                               "is not exported, so it cannot be sampled; use policy=trained.")
         raise ConfigError("this exported SB3 checkpoint has no log std (exported by an older version), so it cannot "
-                          "be sampled; re-export it with spikingsoft.sb3_policy.export_checkpoint or use "
+                          "be sampled; re-export it with spikingsoft.sb3.policy.export_checkpoint or use "
                           "policy=trained.")
     def act(obs: Tensor) -> Tensor:
         with torch.no_grad():
@@ -84,7 +84,7 @@ def export_checkpoint(model, vecnormalize, cfg: dict, path: str | Path, frames: 
     cfg: the run's config (controller, snake, env, seed ... as train.py stores it); frames: env steps trained;
     extra: more keys for the checkpoint (the `ppo=sb3` trainer's iteration, trainer name and RNG states).
     """
-    from .training import checkpoint as ckpt_io
+    from ..training import checkpoint as ckpt_io
 
     pol = model.policy
     linears = [m for m in pol.mlp_extractor.policy_net if isinstance(m, nn.Linear)]

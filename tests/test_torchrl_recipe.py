@@ -1,0 +1,172 @@
+"""The default TorchRL recipe's pieces against their references: Stable-Baselines3's reward normalisation and
+Gaussian policy, the orthogonal initialisation's gains, the flat-parameter Adam against per-layer Adam, the
+composed default config, and checkpoints of the earlier recipe still resuming."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from spikingsoft.errors import ConfigError
+from spikingsoft.training import checkpoint as ckpt_io
+from spikingsoft.training.flat_params import flatten_parameters
+from spikingsoft.training.networks import make_actor_critic
+from spikingsoft.training.ppo import PPOConfig, Trainer, flat_adam_state
+from spikingsoft.training.reward_norm import ReturnNorm
+
+from test_training import tiny_cfg
+
+
+def test_return_norm_matches_sb3_vecnormalize_statistics():
+    """The return statistics after a rollout are SB3's RunningMeanStd's after the same steps, one at a time."""
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+    g = torch.Generator().manual_seed(0)
+    B, T, gamma = 5, 40, 0.99
+    reward = -torch.rand(B, T, generator=g, dtype=torch.float64) * 3
+    reward[1, 7] = -5000.0  # a destruction
+    done = torch.rand(B, T, generator=g) < 0.08
+    norm = ReturnNorm(B, gamma)
+    ours = norm(reward, done)
+    # SB3's VecNormalize._update_reward + normalize_reward, step by step
+    rms, ret = RunningMeanStd(shape=()), np.zeros(B)
+    for t in range(T):
+        ret = ret * gamma + reward[:, t].numpy()
+        rms.update(ret)
+        ret[done[:, t].numpy()] = 0.0
+    assert float(norm.mean) == pytest.approx(rms.mean, rel=1e-12)
+    assert float(norm.var) == pytest.approx(rms.var, rel=1e-12)
+    assert float(norm.count) == pytest.approx(rms.count, rel=1e-12)
+    np.testing.assert_allclose(norm.returns.numpy(), ret, rtol=1e-12)
+    expected = np.clip(reward.numpy() / np.sqrt(rms.var + 1e-8), -10, 10)
+    np.testing.assert_allclose(ours.numpy(), expected, rtol=1e-6)
+    assert ours[1, 7] == ours.min() and bool((ours.abs() <= 10).all())  # the destruction weighs most, within ±clip
+
+
+def test_gaussian_actor_is_sb3s_diagonal_gaussian_with_orthogonal_init():
+    torch.manual_seed(0)
+    actor, critic, _ = make_actor_critic(23, 6, -3.25, 3.25, [64, 64], distribution="gaussian", init="orthogonal",
+                                         log_std_init=-0.5)
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    obs = torch.randn(7, 23)
+    td = actor(TensorDict({"observation": obs}, [7]))
+    loc, scale, a = td["loc"], td["scale"], td["action"]
+    assert torch.allclose(scale, torch.full_like(scale, math.exp(-0.5)))
+    # log-probability of the unsquashed sample: SB3's DiagGaussianDistribution (sum over action dimensions)
+    lp = (-((a - loc) ** 2) / (2 * scale**2) - scale.log() - math.log(math.sqrt(2 * math.pi))).sum(-1)
+    assert torch.allclose(td["action_log_prob"], lp, atol=1e-5)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert torch.equal(actor(TensorDict({"observation": obs}, [7]))["action"], loc)
+    # orthogonal gains: W Wᵀ = gain² I on the square hidden layer, 0.01 on the policy head, 1 on the value head
+    pol = [m for m in actor.modules() if isinstance(m, torch.nn.Linear)]
+    val = [m for m in critic.modules() if isinstance(m, torch.nn.Linear)]
+    eye = torch.eye(64)
+    assert torch.allclose(pol[1].weight @ pol[1].weight.T, 2 * eye, atol=1e-5)
+    assert torch.allclose(pol[2].weight @ pol[2].weight.T, 1e-4 * torch.eye(6), atol=1e-9)
+    assert torch.allclose(val[2].weight @ val[2].weight.T, torch.ones(1, 1), atol=1e-6)
+    assert all(float(m.bias.detach().abs().max()) == 0 for m in pol + val)
+
+
+def test_flat_parameter_adam_equals_per_layer_adam():
+    """Adam over one flat parameter (the trainer's) takes the same steps as Adam over each layer's tensors."""
+    def model():
+        torch.manual_seed(3)
+        return torch.nn.Sequential(torch.nn.Linear(5, 8), torch.nn.Tanh(), torch.nn.Linear(8, 2))
+
+    x, y = torch.randn(16, 5), torch.randn(16, 2)
+    ref, flat_model = model(), model()
+    opt_ref = torch.optim.Adam(ref.parameters(), lr=1e-2, eps=1e-5)
+    flat = flatten_parameters(list(flat_model.parameters()))
+    opt = torch.optim.Adam([flat], lr=1e-2, eps=1e-5, fused=True)
+    for _ in range(5):
+        opt_ref.zero_grad()
+        ((ref(x) - y) ** 2).mean().backward()
+        torch.nn.utils.clip_grad_norm_(list(ref.parameters()), 0.1)
+        opt_ref.step()
+        flat.grad.zero_()
+        ((flat_model(x) - y) ** 2).mean().backward()
+        assert flat.grad.abs().sum() > 0  # backward wrote into the flat gradient through the layers' views
+        torch.nn.utils.clip_grad_norm_(flat, 0.1)
+        opt.step()
+    for a, b in zip(ref.parameters(), flat_model.parameters()):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    # an Adam state saved per layer (the trainer before flat parameters) loads as the flat one
+    merged = flat_adam_state(opt_ref.state_dict())
+    torch.testing.assert_close(merged["state"][0]["exp_avg"], opt.state_dict()["state"][0]["exp_avg"],
+                               rtol=1e-4, atol=1e-7)
+
+
+def test_default_recipe_is_torchrl_and_the_dataclass_is_the_config():
+    from spikingsoft.gym_env import compose_config
+
+    cfg = compose_config("dts", "3x3")
+    assert cfg["ppo"]["trainer"] == "torchrl" and cfg["num_envs"] == 64 and cfg["threads"] == 1
+    c = PPOConfig.from_dict(cfg["ppo"])
+    assert (c.steps_per_env * cfg["num_envs"], c.minibatch_size, c.epochs, c.lr, c.lr_schedule, c.entropy_coeff,
+            c.time_limit, c.loss_critic_type, c.distribution, c.init, c.reward_norm, c.adam_eps, c.obs_norm) == \
+        (8192, 64, 10, 3e-4, "linear", 0.0, 50.0, "l2", "gaussian", "orthogonal", "return", 1e-5, "diag")
+    assert c.snapshots == (1_000_000, 3_000_000, 5_000_000, 7_000_000) and c.compile
+    assert dataclasses.replace(c, snapshots=(), compile=False) == PPOConfig()  # defaults are the config's
+    smoke = compose_config("dts", "3x3", ["ppo=smoke"])
+    assert smoke["ppo"]["total_frames"] == 192 and not smoke["ppo"]["compile"]
+    assert smoke["ppo"]["distribution"] == "gaussian"
+    old = PPOConfig.from_dict(compose_config("dts", "3x3", ["ppo=tanh_normal"])["ppo"])
+    assert (old.distribution, old.reward_norm, old.lr, old.minibatch_size) == ("tanh_normal", "scale", 1e-3, 512)
+
+
+@pytest.mark.parametrize("patch, needle", [
+    ({"distribution": "beta"}, "ppo.distribution='beta' is not valid; accepted: gaussian, tanh_normal."),
+    ({"reward_norm": "none"}, "ppo.reward_norm='none' is not valid; accepted: return, scale."),
+    ({"init": "xavier"}, "ppo.init='xavier' is not valid; accepted: orthogonal, default."),
+    ({"log_std_init": 7}, "ppo.log_std_init=7 is not valid: it must be a number in [-5, 5]"),
+    ({"adam_eps": 0}, "ppo.adam_eps=0 is not valid: it must be positive."),
+])
+def test_recipe_errors_are_one_sentence(patch, needle):
+    with pytest.raises(ConfigError) as e:
+        PPOConfig.from_dict(patch)
+    assert needle in str(e.value)
+
+
+def test_ppo_sb3_without_stable_baselines3_says_how_to_install(tmp_path, monkeypatch):
+    import importlib.util
+
+    from spikingsoft.training.run import make_trainer
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda n, *a: None if n == "stable_baselines3" else real(n, *a))
+    with pytest.raises(ConfigError) as e:
+        make_trainer({**tiny_cfg(), "ppo": {"trainer": "sb3"}}, tmp_path)
+    assert str(e.value) == ("ppo=sb3 needs Stable-Baselines3, which is not installed; install it with "
+                            "pip install -e '.[sb3]' (or train with the default ppo=torchrl).")
+
+
+def test_a_run_of_the_earlier_recipe_resumes(tmp_path):
+    """A tanh_normal run whose checkpoint predates the recipe's keys and kept Adam per layer continues."""
+    cfg = tiny_cfg(total=16)
+    cfg["ppo"].update(distribution="tanh_normal", init="default", reward_norm="scale", adam_eps=1e-8)
+    t = Trainer(cfg, tmp_path)
+    t.train(progress=False)
+    ck = ckpt_io.load(tmp_path)
+    for k in ("distribution", "init", "reward_norm", "adam_eps", "log_std_init", "compile"):
+        del ck["config"]["ppo"][k]  # as written before these settings existed
+    sizes = [p.numel() for p in t.loss.parameters()]
+    flat = ck["optimizer"]["state"][0]
+    per, off = {}, 0
+    for i, n in enumerate(sizes):  # as Adam saved it when it held one tensor per layer
+        per[i] = {"step": flat["step"].clone(), "exp_avg": flat["exp_avg"][off:off + n],
+                  "exp_avg_sq": flat["exp_avg_sq"][off:off + n]}
+        off += n
+    ck["optimizer"] = {"state": per, "param_groups": [{**ck["optimizer"]["param_groups"][0],
+                                                        "params": list(range(len(sizes)))}]}
+    ck["config"]["ppo"]["total_frames"] = 32
+    r = Trainer(ck["config"], tmp_path, resume=ck)
+    assert r.ppo.distribution == "tanh_normal" and r.reward_norm is None
+    torch.testing.assert_close(r.optim.state_dict()["state"][0]["exp_avg"], flat["exp_avg"])
+    r.train(progress=False)
+    assert ckpt_io.load(tmp_path)["frames"] == 32
