@@ -1,19 +1,20 @@
-"""Training frames per second against the paper's own stack, side by side in one run.
+"""Training frames per second against the paper's own stack and against Stable-Baselines3, side by side in one run.
 
-Three figures, in one process:
+Figures, in one process:
 1. PyElastica 1.0.0 stepping the same 3x3 snake as `sim_throughput.py` does (one rod, one process); its
    rod-substeps/s / 500 are env steps/s (2 Hz control), before any controller, policy or PPO cost;
 2. our bare env (`TargetReaching`) at the training batch size, random actions, partial resets;
-3. the full training loop (the trainer of the composed Hydra config: the defaults plus any overrides, `ppo=sb3`
-   for Stable-Baselines3's), timed over `--iterations` PPO iterations after `--warmup` (kernel builds and compiles
-   excluded).
+3. the full training loop of the composed Hydra config (the defaults plus any overrides), timed over
+   `--iterations` PPO iterations after `--warmup` (kernel builds and compiles excluded), at its recipe's threads;
+4. unless `--no-sb3` (or the overrides already pick `ppo=sb3`): the same for `ppo=sb3`, Stable-Baselines3's PPO
+   (needs the sb3 extra), at its recipe's threads, then `default_vs_sb3: X` = (3) frames/s over (4) frames/s.
 
-Prints each figure, the share of training wall time spent collecting and updating, and last
-`train_speedup_vs_pyelastica: X` = training frames/s over PyElastica env steps/s.
+Prints each figure and the share of training wall time spent collecting and updating, and last
+`train_speedup_vs_pyelastica: X` = (3) frames/s over PyElastica env steps/s.
 
-    python benchmarks/train_throughput.py [--iterations 8] [--warmup 2] [OVERRIDE ...]
-    python benchmarks/train_throughput.py env.kernel=torch          # the per-substep torch kernel instead
-    python benchmarks/train_throughput.py ppo=sb3 num_envs=64 ppo.steps_per_env=512 --iterations 2 --warmup 1
+    python benchmarks/train_throughput.py [--iterations 4] [--warmup 1] [OVERRIDE ...]
+    python benchmarks/train_throughput.py env.kernel=torch --no-sb3  # the per-substep torch kernel instead
+    python benchmarks/train_throughput.py threads=2 --no-sb3         # the default recipe on two threads
 """
 
 from __future__ import annotations
@@ -81,8 +82,9 @@ def time_training(cfg: dict, warmup: int, iterations: int) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--iterations", type=int, default=8, help="timed PPO iterations")
-    ap.add_argument("--warmup", type=int, default=2, help="PPO iterations before timing")
+    ap.add_argument("--iterations", type=int, default=4, help="timed PPO iterations")
+    ap.add_argument("--warmup", type=int, default=1, help="PPO iterations before timing")
+    ap.add_argument("--no-sb3", action="store_true", help="do not time ppo=sb3 beside the configuration")
     ap.add_argument("--env-steps", type=int, default=8, help="timed env steps per repetition of the bare env")
     ap.add_argument("--seconds", type=float, default=2.0, help="per PyElastica timing repetition (median of 3)")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides of the training config (key=value)")
@@ -104,12 +106,25 @@ def main() -> None:
     env = time_env(cfg, args.env_steps)
     print(f"{'bare env, B=' + str(cfg['num_envs']) + ', random actions':<44} {env:>10.0f} env steps/s  "
           f"{env / ref:6.1f}x", flush=True)
+    tr = report(cfg, args, ref, f"training ({cfg['ppo'].get('trainer', 'torchrl')}, threads={threads}")
+    if not args.no_sb3 and cfg["ppo"].get("trainer") != "sb3":
+        sb3_cfg = compose([*args.overrides, "ppo=sb3"])
+        sb3_threads = set_threads(sb3_cfg)
+        sb3 = report(sb3_cfg, args, ref, f"ppo=sb3 (B={sb3_cfg['num_envs']}, threads={sb3_threads}")
+        set_threads(cfg)
+        print(f"default_vs_sb3: {tr['fps'] / sb3['fps']:.2f}")
+    print(f"train_speedup_vs_pyelastica: {tr['fps'] / ref:.1f}")
+
+
+def report(cfg: dict, args, ref: float, label: str) -> dict:
+    """Time cfg's training loop and print its line and its collect/update split."""
     tr = time_training(cfg, args.warmup, args.iterations)
     total = tr["collect_s"] + tr["update_s"]
-    print(f"{'training (' + tr['kernel'] + ' kernel)':<44} {tr['fps']:>10.0f} frames/s     {tr['fps'] / ref:6.1f}x")
+    print(f"{label + ', ' + tr['kernel'] + ' kernel)':<44} {tr['fps']:>10.0f} frames/s     {tr['fps'] / ref:6.1f}x")
     print(f"  per iteration of {tr['frames_per_iteration']} frames: collecting {tr['collect_s']:.2f} s "
-          f"({tr['collect_s'] / total:.0%}), PPO update {tr['update_s']:.2f} s ({tr['update_s'] / total:.0%})")
-    print(f"train_speedup_vs_pyelastica: {tr['fps'] / ref:.1f}")
+          f"({tr['collect_s'] / total:.0%}), PPO update {tr['update_s']:.2f} s ({tr['update_s'] / total:.0%})",
+          flush=True)
+    return tr
 
 
 if __name__ == "__main__":

@@ -106,7 +106,7 @@ def test_default_recipe_is_torchrl_and_the_dataclass_is_the_config():
     from spikingsoft.gym_env import compose_config
 
     cfg = compose_config("dts", "3x3")
-    assert cfg["ppo"]["trainer"] == "torchrl" and cfg["num_envs"] == 64 and cfg["threads"] == 1
+    assert cfg["ppo"]["trainer"] == "torchrl" and cfg["num_envs"] == 64 and cfg["threads"] == "auto"
     c = PPOConfig.from_dict(cfg["ppo"])
     assert (c.steps_per_env * cfg["num_envs"], c.minibatch_size, c.epochs, c.lr, c.lr_schedule, c.entropy_coeff,
             c.time_limit, c.loss_critic_type, c.distribution, c.init, c.reward_norm, c.adam_eps, c.obs_norm) == \

@@ -4,7 +4,7 @@
 # spikingsoft/training/ppo.py). 64 snakes x 128 steps = 8192 frames per update, as SB3's 16 x 512, in a quarter of
 # the env calls. Keys shared with conf/ppo/sb3.yaml mean the same.
 num_envs: 64
-threads: 1                 # single-thread jobs: two trainings side by side use a 2-core machine best
+threads: auto              # the collection's; two trainings side by side on 2 cores: threads=1 each
 ppo:
   trainer: torchrl
   total_frames: 10000000
@@ -36,6 +36,7 @@ ppo:
   init: orthogonal         # gains sqrt(2) hidden, 0.01 policy head, 1 value head
   log_std_init: 0.0
   obs_norm: diag           # running mean/std per feature, clipped to +-10
+  update_threads: 1        # the PPO update's torch threads (64-sample minibatches gain nothing from more)
   compile: true            # torch.compile the minibatch loss (about a minute at the start)
   checkpoint_every: 20     # iterations
   snapshots: [1000000, 3000000, 5000000, 7000000]

@@ -101,6 +101,9 @@ class PPOConfig:
     """Linear-layer initialisation: `orthogonal` (gains √2, 0.01 policy head, 1 value head) or `default` (torch's)."""
     log_std_init: float = 0.0
     """The Gaussian's initial log std, in the controller's action units (learned after)."""
+    update_threads: int = 1
+    """torch threads during the PPO update (collection steps the snakes on the run's `threads`): minibatches of 64
+    through 2x64 networks are too small to share between threads, a second one only adds synchronisation."""
     compile: bool = False
     """torch.compile the minibatch loss (about a minute of compiling at the start; conf/ppo/torchrl.yaml sets it)."""
     obs_norm: str = "diag"
@@ -118,7 +121,8 @@ class PPOConfig:
         if checkpoint:
             d = {**BEFORE_RECIPE_KEYS, **d}
         c = from_dict(cls, d, "ppo")
-        check_settings(c, whole=("total_frames", "steps_per_env", "epochs", "minibatch_size", "checkpoint_every"),
+        check_settings(c, whole=("total_frames", "steps_per_env", "epochs", "minibatch_size", "checkpoint_every",
+                                 "update_threads"),
                        positive=("lr", "time_limit", "reward_scale", "clip_epsilon", "max_grad_norm", "clip_reward",
                                  "adam_eps"),
                        nonnegative=("entropy_coeff", "critic_coeff"), schedules=LR_SCHEDULES)
@@ -198,8 +202,12 @@ class Trainer:
         self.optim = torch.optim.Adam([self.flat], lr=self.ppo.lr, eps=self.ppo.adam_eps, fused=True)
         self.reward_norm = (ReturnNorm(self.task.num_envs, self.ppo.gamma, clip=self.ppo.clip_reward)
                             if self.ppo.reward_norm == "return" else None)
-        self._loss = torch.compile(self.loss) if self.ppo.compile else self.loss  # compiled: the module, not a
-        # bound method of the trainer (dynamo then re-reads the loss's parameter TensorDicts on every call)
+        ent = ("loss_entropy", "entropy") if self.ppo.entropy_coeff > 0 else ()
+        self.logged_keys = ("loss_objective", "loss_critic", *ent, "clip_fraction", "kl_approx")
+        """What `minibatch_loss` returns in its second output, in order (kl_approx last)."""
+        self.minibatch_loss = MinibatchLoss(self.loss, self.logged_keys)
+        if self.ppo.compile:  # the module, not a bound method of the trainer (whose attributes dynamo would then
+            self.minibatch_loss = torch.compile(self.minibatch_loss)  # re-read, TensorDicts included, every call)
         self.iteration, self.frames = 0, 0
         if resume is not None:
             self._restore(resume)
@@ -270,7 +278,12 @@ class Trainer:
         for data in collector:
             collect_s = time.perf_counter() - t_collect
             t0 = time.perf_counter()
-            metrics = self._update(data)
+            threads = torch.get_num_threads()
+            torch.set_num_threads(min(threads, self.ppo.update_threads))
+            try:
+                metrics = self._update(data)
+            finally:
+                torch.set_num_threads(threads)
             update_s = time.perf_counter() - t0
             self.iteration += 1
             self.frames += data.numel()
@@ -324,7 +337,7 @@ class Trainer:
         for _ in range(self.ppo.epochs):  # each epoch: every frame once, in a new random order (the last
             shuffled = flat[torch.randperm(flat.numel(), device=flat.device)]  # partial minibatch dropped)
             for i in range(flat.numel() // mb_size):
-                loss, parts = self._minibatch_loss(shuffled[i * mb_size:(i + 1) * mb_size])
+                loss, parts = self.minibatch_loss(shuffled[i * mb_size:(i + 1) * mb_size])
                 self.flat.grad.zero_()  # the layers' grads are views of it (flat_params)
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(self.flat, self.ppo.max_grad_norm)
@@ -334,25 +347,11 @@ class Trainer:
                     self._adapt_lr(parts[-1].item())
         self.norm.update(data["observation"])
         means = torch.stack(logged).mean(0).tolist()
-        stats.update(zip(self._logged_keys(), means))
+        stats.update(zip(self.logged_keys, means))
         if self.ppo.distribution == "gaussian":
             stats["std"] = self.actor.module[0].module[-1].state_independent_scale.exp().mean().item()
         stats["lr"] = self.optim.param_groups[0]["lr"]
         return stats
-
-    def _logged_keys(self) -> tuple[str, ...]:
-        """What `_minibatch_loss` returns in `parts`, in order (kl_approx last)."""
-        ent = ("loss_entropy", "entropy") if self.ppo.entropy_coeff > 0 else ()
-        return ("loss_objective", "loss_critic", *ent, "clip_fraction", "kl_approx")
-
-    def _minibatch_loss(self, mb: TensorDict) -> tuple[torch.Tensor, torch.Tensor]:
-        """ClipPPOLoss on one minibatch: (the total loss to minimise, the logged parts stacked, detached)."""
-        out = self._loss(mb)
-        loss = out["loss_objective"] + out["loss_critic"]
-        if "loss_entropy" in out.keys():
-            loss = loss + out["loss_entropy"]
-        parts = torch.stack([out[k].detach().mean().to(loss.dtype) for k in self._logged_keys()])
-        return loss, parts
 
     def _adapt_lr(self, kl: float) -> None:
         """rsl_rl's adaptive learning rate from the approximate KL of the last minibatch (PPOConfig.lr_schedule)."""
@@ -366,6 +365,22 @@ class Trainer:
     def _set_lr(self, lr: float) -> None:
         for group in self.optim.param_groups:
             group["lr"] = lr
+
+
+class MinibatchLoss(torch.nn.Module):
+    """ClipPPOLoss on one minibatch -> (the total loss to minimise, the `keys` of its output as one detached
+    vector for the logs); a module of its own so that torch.compile captures the loss and the log values together."""
+
+    def __init__(self, loss: ClipPPOLoss, keys: tuple[str, ...]):
+        super().__init__()
+        self.loss, self.keys = loss, keys
+
+    def forward(self, mb: TensorDict) -> tuple[torch.Tensor, torch.Tensor]:
+        out = self.loss(mb)
+        total = out["loss_objective"] + out["loss_critic"]
+        if "loss_entropy" in out.keys():
+            total = total + out["loss_entropy"]
+        return total, torch.stack([out[k].detach().mean().to(total.dtype) for k in self.keys])
 
 
 def flat_adam_state(state: dict) -> dict:
