@@ -321,12 +321,73 @@ def figure4_main(argv: list[str]) -> None:
         raise SystemExit(f"error: {e}") from None
 
 
+def read_success_curve(csv_path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(frames, success rate) of a `python -m spikingsoft.paper curve` CSV (run, frames, success_rate, ...),
+    sorted by frames."""
+    import csv
+
+    rows = sorted((int(r["frames"]), float(r["success_rate"])) for r in csv.DictReader(open(csv_path)))
+    if not rows:
+        raise ConfigError(f"{str(csv_path)!r} holds no (frames, success_rate) rows.")
+    f, v = zip(*rows)
+    return np.asarray(f, dtype=float), np.asarray(v)
+
+
+def draw_success(groups: dict[str, list[Path]], path: Path, title: str) -> Path:
+    """Success against frames, one line per group (label -> curve CSVs, one per seed): each seed thin, the mean
+    over seeds at the frames all of them reached bold."""
+    fig = Figure(figsize=(7, 4.5), layout="constrained")
+    ax = fig.subplots()
+    for label, files in groups.items():
+        curves = [read_success_curve(f) for f in files]
+        common = sorted(set.intersection(*(set(f.tolist()) for f, _ in curves)))
+        (line,) = ax.plot([], [])
+        for f, v in curves:
+            ax.plot(f, 100 * v, lw=0.8, alpha=0.5, color=line.get_color(), marker=".")
+        if common:
+            mean = [np.mean([v[list(f).index(x)] for f, v in curves]) for x in common]
+            ax.plot(common, 100 * np.asarray(mean), lw=2, color=line.get_color(), marker="o",
+                    label=f"{label} ({len(files)} seed{'s' if len(files) != 1 else ''}, mean bold)")
+    ax.set_xlabel("frames")
+    ax.set_ylabel("success rate (%)")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def success_main(argv: list[str]) -> None:
+    parser = argparse.ArgumentParser(prog="python -m spikingsoft.figures success",
+                                     description="Success rate against training frames, one line per group.")
+    parser.add_argument("groups", nargs="+", metavar="LABEL=CSV[,CSV...]",
+                        help="a label and the success_vs_frames.csv of each of its seeds")
+    parser.add_argument("--out", required=True, help="the PNG to write")
+    parser.add_argument("--title", default="Success on the evaluation targets against training frames")
+    args = parser.parse_args(argv)
+    try:
+        groups = {}
+        for g in args.groups:
+            label, sep, files = g.partition("=")
+            if not sep or not files:
+                raise ConfigError(f"{g!r} is not LABEL=CSV[,CSV...].")
+            groups[label] = [Path(f) for f in files.split(",")]
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        print(f"wrote {draw_success(groups, out, args.title)}")
+    except (ConfigError, FileNotFoundError, KeyError) as e:
+        raise SystemExit(f"error: {e}") from None
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["figure4"]:
         return figure4_main(argv[1:])
+    if argv[:1] == ["success"]:
+        return success_main(argv[1:])
     parser = argparse.ArgumentParser(prog="python -m spikingsoft.figures", description=__doc__.splitlines()[0],
-                                     epilog="Fig. 4 (training curves): python -m spikingsoft.figures figure4 -h")
+                                     epilog="Fig. 4 (training curves): python -m spikingsoft.figures figure4 -h; success "
+                                            "against frames: python -m spikingsoft.figures success -h")
     parser.add_argument("--out", default="docs", help="folder for the PNGs (created if missing; default: docs)")
     parser.add_argument("--seconds", type=float, default=30.0, help="simulated time for Fig. 2, s (default 30)")
     args = parser.parse_args(argv)

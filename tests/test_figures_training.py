@@ -141,3 +141,18 @@ def test_dts_figures_cli_unchanged(tmp_path):
         data = path.read_bytes()
         assert data[:8] == PNG and len(data) > 10_000
     assert not list(tmp_path.glob("figure4_*.png"))
+
+
+def test_success_figure_reads_curve_csvs_and_refuses_a_malformed_group(tmp_path, capsys):
+    from spikingsoft.figures import read_success_curve
+
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    a.write_text("run,frames,success_rate,game_time_mean\nr,3000,0.5,30\nr,1000,0.25,40\n")
+    b.write_text("run,frames,success_rate,game_time_mean\nr,1000,0.75,40\n")
+    f, v = read_success_curve(a)
+    assert f.tolist() == [1000.0, 3000.0] and v.tolist() == [0.25, 0.5]  # sorted by frames
+    out = tmp_path / "fig" / "success.png"
+    main(["success", f"torchrl={a},{b}", f"sb3={b}", "--out", str(out)])
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"wrote {out}" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match=r"error: 'torchrl' is not LABEL=CSV\[,CSV\.\.\.\]\."):
+        main(["success", "torchrl", "--out", str(out)])

@@ -119,7 +119,7 @@ def test_malformed_size():
 def test_float32_stable_over_an_episode_and_close_to_float64():
     """50 s of the demo torques in float32 (compiled): no destruction; the mean crawl distance after 10 s
     agrees with float64 statistically (friction chaos decorrelates single trajectories). One thread: on 2 cores
-    shared with other jobs, two threads made this test 19x slower (1049 s against 56 s idle, session 13)."""
+    shared with other jobs, two threads made this test 19x slower (1049 s against 56 s idle, 2026-12-17)."""
     d32_10, destroyed10, _ = run(16, 10.0, "3x3", torch.float32, compile=True)
     d32_50, destroyed50, _ = run(16, 50.0, "3x3", torch.float32, compile=True)
     d64_10, destroyed64, _ = run(16, 10.0, "3x3", torch.float64, compile=False)

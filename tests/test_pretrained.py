@@ -71,6 +71,8 @@ def test_every_shipped_policy_is_indexed_and_small():
         size_default = compose_config(entry["controller"], entry["snake"])["snake"]["length"]
         if cfg["snake"]["length"] != size_default:  # trained at another length than `snake=SIZE` gives: say which
             assert f"snake.length={float(cfg['snake']['length'])}" in entry["command"].split(), (name, entry["command"])
+        if cfg["ppo"].get("trainer") == "sb3":  # trained by another recipe than the default: the command says which
+            assert "ppo=sb3" in entry["command"].split(), (name, entry["command"])
 
 
 @pytest.mark.parametrize("name", shipped())

@@ -18,9 +18,10 @@ EPISODES, EVAL_SEED, LIMIT = 64, 2024, 50.0  # the protocol's targets and time l
 # >= 16 snakes: below the SIMD width (e.g. 4) the fused kernel rounds differently from the evaluation's batches, and
 # the chaotic rod turns that into touches seconds apart. The CPU's own round-off (its vector ISA: AVX-512 where most
 # runs were evaluated, AVX2 elsewhere) does the same to policies that set the torques directly: measured on an AVX2
-# CPU (session 12), the 26 committed runs' first 64 episodes kept 61-64 of 64 outcomes with game times within 0.5 s
-# for dts and cpg (whose spikes and oscillators absorb round-off), but only 50-58 outcomes for vanilla torque, with
-# game times seconds apart and success rates 0-6 points off. So torque runs are held to the statistics.
+# CPU (an AMD EPYC, 2026-12-17, commit 2af32ef), the 26 committed runs' first 64 episodes kept 61-64 of 64 outcomes
+# with game times within 0.5 s for dts and cpg (whose spikes and oscillators absorb round-off), but only 50-58
+# outcomes for vanilla torque, with game times seconds apart and success rates 0-6 points off. So torque runs are
+# held to the statistics.
 RUNS = sorted(p.parent for p in ROOT.glob("results/table*/**/runs/*/checkpoint.pt"))
 
 

@@ -149,6 +149,7 @@ def test_train_py_ppo_sb3_cli(tmp_path):
         "error: ppo.lr_schedule='kl' is not valid with ppo=sb3; accepted: fixed, linear."
 
 
+@pytest.mark.slow  # the baseline, not the default path: minutes of training, run by hand (pytest -m slow)
 def test_sb3_trainer_learns_on_the_batched_snake(tmp_path):
     """train.py's ppo=sb3 improves on its untrained policy (the task of test_learning: targets ahead)."""
     torch.set_num_threads(2)
@@ -171,7 +172,7 @@ def test_sb3_trainer_learns_on_the_batched_snake(tmp_path):
     # The run's weights differ with the CPU and the thread count (float round-off grows through training), so the
     # margins are what every setting we measured clears: on these 256 targets, seed 0 on two threads (this test, an
     # AMD EPYC) gained 0.07 success and 14% reward, seeds 0-2 on one thread 0.08-0.37 and 19-23%; on 64 targets
-    # (the test until session 12) seed 0 gained 0.09 and 16% here and passed a 0.1 / 15% bar on another CPU. An
-    # update that does not learn gains neither.
+    # (the test until 2026-12-17, commit 28a3104) seed 0 gained 0.09 and 16% here and passed a 0.1 / 15% bar on
+    # another CPU. An update that does not learn gains neither.
     assert after["success_rate"] >= before["success_rate"] + 0.05, (before, after)
     assert after["total_reward_mean"] > before["total_reward_mean"] + 0.10 * abs(before["total_reward_mean"])

@@ -170,3 +170,19 @@ def test_a_run_of_the_earlier_recipe_resumes(tmp_path):
     torch.testing.assert_close(r.optim.state_dict()["state"][0]["exp_avg"], flat["exp_avg"])
     r.train(progress=False)
     assert ckpt_io.load(tmp_path)["frames"] == 32
+
+
+def test_ppo_gpu_is_the_default_recipe_at_4096_snakes_and_its_logic_runs_on_cpu(tmp_path):
+    from spikingsoft.gym_env import compose_config
+
+    cfg = compose_config("dts", "3x3", ["ppo=gpu"])
+    default = compose_config("dts", "3x3")
+    assert (cfg["device"], cfg["num_envs"], cfg["ppo"]["steps_per_env"], cfg["ppo"]["minibatch_size"]) == \
+        ("cuda", 4096, 32, 4096)
+    same = {k: v for k, v in cfg["ppo"].items() if k not in ("steps_per_env", "minibatch_size")}
+    assert same == {k: v for k, v in default["ppo"].items() if k not in ("steps_per_env", "minibatch_size")}
+    # the same config on the CPU, scaled down: one update of 4 snakes x 32 steps in 2 minibatches
+    small = {**cfg, "device": "cpu", "num_envs": 4, "env": {**cfg["env"], "compile": False, "control_hz": 20.0},
+             "ppo": {**cfg["ppo"], "total_frames": 128, "minibatch_size": 64, "compile": False, "time_limit": 0.4}}
+    Trainer(small, tmp_path).train(progress=False)
+    assert ckpt_io.load(tmp_path)["frames"] == 128

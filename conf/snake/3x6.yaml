@@ -4,4 +4,4 @@ defaults:
   - _self_
 segments: 3
 nodes: 6
-length: 6.0             # m: segments of 2 m (README "Snake sizes"; the same L as before session 11)
+length: 6.0             # m: segments of 2 m (results/length/README.md; the same L as before 2026-12-17)

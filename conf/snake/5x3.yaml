@@ -4,4 +4,4 @@ defaults:
   - _self_
 segments: 5
 nodes: 3
-length: 10.0            # m: segments of 2 m (README "Snake sizes"; until session 11: elements of 1/3 m, 3x3 at L = 3)
+length: 10.0            # m: segments of 2 m (results/length/README.md; until 2026-12-17 elements of 1/3 m, 3x3 at L = 3)

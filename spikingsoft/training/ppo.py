@@ -255,6 +255,7 @@ class Trainer:
         self.optim.load_state_dict(flat_adam_state(ck["optimizer"]))
         if self.reward_norm is not None:
             self.reward_norm.load_state_dict(ck["reward_norm"])
+            self.reward_norm.returns.zero_()  # the snakes restart fresh episodes
         torch.set_rng_state(ck["rng"]["torch"])
         self.task.generator.set_state(ck["rng"]["task"])
         self.iteration, self.frames = int(ck["iteration"]), int(ck["frames"])
