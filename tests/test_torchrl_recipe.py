@@ -186,3 +186,27 @@ def test_ppo_gpu_is_the_default_recipe_at_4096_snakes_and_its_logic_runs_on_cpu(
              "ppo": {**cfg["ppo"], "total_frames": 128, "minibatch_size": 64, "compile": False, "time_limit": 0.4}}
     Trainer(small, tmp_path).train(progress=False)
     assert ckpt_io.load(tmp_path)["frames"] == 128
+
+
+def test_the_trainers_loss_gives_clipppolosss_functional_gradients_bitwise(tmp_path):
+    """The trainer builds ClipPPOLoss on the modules' own parameters (functional=False, for speed): its losses
+    and gradients are those of TorchRL's default functional loss, bit for bit."""
+    from tensordict import TensorDict
+    from torchrl.objectives import ClipPPOLoss
+
+    t = Trainer(tiny_cfg(), tmp_path)
+    g = torch.Generator().manual_seed(1)
+    mb = TensorDict({"observation": torch.randn(32, 23, generator=g), "action": torch.randn(32, 6, generator=g),
+                     "action_log_prob": torch.randn(32, generator=g) - 8, "advantage": torch.randn(32, 1, generator=g),
+                     "value_target": torch.randn(32, 1, generator=g)}, [32])
+    t.flat.grad.zero_()
+    total, _ = t.minibatch_loss(mb)
+    total.backward()
+    ours = t.flat.grad.clone()
+    reference = ClipPPOLoss(t.actor, t.critic, clip_epsilon=0.2, entropy_bonus=False, critic_coeff=0.5,
+                            loss_critic_type="l2", normalize_advantage=True)
+    t.flat.grad.zero_()
+    out = reference(mb)
+    (out["loss_objective"] + out["loss_critic"]).backward()
+    assert torch.equal(total.detach(), (out["loss_objective"] + out["loss_critic"]).detach())
+    assert ours.abs().sum() > 0 and torch.equal(ours, t.flat.grad)
