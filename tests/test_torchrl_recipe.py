@@ -210,3 +210,33 @@ def test_the_trainers_loss_gives_clipppolosss_functional_gradients_bitwise(tmp_p
     (out["loss_objective"] + out["loss_critic"]).backward()
     assert torch.equal(total.detach(), (out["loss_objective"] + out["loss_critic"]).detach())
     assert ours.abs().sum() > 0 and torch.equal(ours, t.flat.grad)
+
+
+def test_default_path_and_shipped_policies_need_no_stable_baselines3(tmp_path):
+    """With Stable-Baselines3 unimportable, train.py trains the default recipe and evaluate.py plays a shipped
+    policy that SB3 trained (exported to our format): SB3 is an optional extra, not a core dependency."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    block = "import sys, runpy; sys.modules['stable_baselines3'] = None; sys.argv = sys.argv[1:]; " \
+            "runpy.run_path(sys.argv[0], run_name='__main__')"
+    run = tmp_path / "run"
+    train = subprocess.run([sys.executable, "-c", block, "train.py", "ppo=smoke", "num_envs=4", "ppo.steps_per_env=4",
+                            "ppo.total_frames=16", "env.control_hz=20", "ppo.time_limit=0.4", "threads=1",
+                            f"hydra.run.dir={run}"], cwd=root, capture_output=True, text=True, timeout=300)
+    assert train.returncode == 0, train.stderr[-2000:]
+    assert ckpt_io.load(run)["frames"] == 16
+    ev = subprocess.run([sys.executable, "-c", block, "evaluate.py", "checkpoint=pretrained/dts_3x3", "episodes=2",
+                         "batch=2", "threads=1", f"hydra.run.dir={tmp_path / 'eval'}"], cwd=root, capture_output=True,
+                        text=True, timeout=300)
+    assert ev.returncode == 0, ev.stderr[-2000:]
+    assert ckpt_io.load(root / "pretrained" / "dts_3x3")["policy_format"] == "sb3"  # trained by SB3
+    assert (tmp_path / "eval" / "metrics.json").is_file()
+    sb3 = subprocess.run([sys.executable, "-c", block, "train.py", "ppo=sb3", f"hydra.run.dir={tmp_path / 'sb3'}"],
+                         cwd=root, capture_output=True, text=True, timeout=300)
+    assert sb3.returncode != 0 and "Traceback" not in sb3.stderr
+    assert sb3.stderr.strip().splitlines()[-1] == (
+        "error: ppo=sb3 needs Stable-Baselines3, which is not installed; install it with pip install -e '.[sb3]' "
+        "(or train with the default ppo=torchrl).")
