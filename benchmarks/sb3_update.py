@@ -1,4 +1,4 @@
-"""The default recipe's PPO update: Stable-Baselines3's `PPO.train` against our `LeanPPO.train`, side by side.
+"""The `ppo=sb3` baseline's PPO update: Stable-Baselines3's `PPO.train` against our `LeanPPO.train`, side by side.
 
 One real rollout of the composed config (the defaults: 16 dts 3x3 snakes x 512 steps = 8,192 frames) is collected
 by the trainer; then the same update (10 epochs x 128 minibatches of 64 at the defaults) is run from the same

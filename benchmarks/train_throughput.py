@@ -108,7 +108,8 @@ def main() -> None:
           f"{env / ref:6.1f}x", flush=True)
     tr = report(cfg, args, ref, f"training ({cfg['ppo'].get('trainer', 'torchrl')}, threads={threads}")
     if not args.no_sb3 and cfg["ppo"].get("trainer") != "sb3":
-        sb3_cfg = compose([*args.overrides, "ppo=sb3"])
+        # the overrides that are not the default recipe's own (ppo.*) apply to the baseline too
+        sb3_cfg = compose([*(o for o in args.overrides if not o.lstrip("+~").startswith("ppo.")), "ppo=sb3"])
         sb3_threads = set_threads(sb3_cfg)
         sb3 = report(sb3_cfg, args, ref, f"ppo=sb3 (B={sb3_cfg['num_envs']}, threads={sb3_threads}")
         set_threads(cfg)

@@ -159,7 +159,8 @@ def random_policy(task: TargetReaching, seed: int) -> Policy:
 
 
 def actor_policy(actor, sample: bool = False) -> Policy:
-    """The trained actor's deterministic action (the TanhNormal's mode), or a sample of its TanhNormal."""
+    """The trained actor's deterministic action (the Gaussian's mean, or the TanhNormal's mode for checkpoints of
+    ppo=tanh_normal; the controller clips it to its box), or a sample of its action distribution."""
     from tensordict import TensorDict
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -174,8 +175,8 @@ def actor_policy(actor, sample: bool = False) -> Policy:
 
 def checkpoint_policy(task: TargetReaching, ck: dict, sample: bool = False) -> Policy:
     """The policy of a loaded checkpoint for `task`: a train.py actor or an exported Stable-Baselines3 policy
-    (`policy_format` "sb3", see `spikingsoft.sb3.policy`); its deterministic action (the TanhNormal's mode, SB3's
-    clipped mean), or with `sample` draws from its action distribution (torch's global generator)."""
+    (`policy_format` "sb3", see `spikingsoft.sb3.policy`); its deterministic action (the Gaussian's mean or the
+    TanhNormal's mode, SB3's clipped mean), or with `sample` draws from its action distribution (torch's global generator)."""
     if ck.get("policy_format", "torchrl") == "sb3":
         from .sb3 import policy as sb3_policy
 

@@ -1,5 +1,5 @@
 # @package _global_
-# The default recipe: Stable-Baselines3's PPO (the paper's library) at its documented defaults except
+# The baseline (the default recipe from 2026-12-16 to 2026-12-17): Stable-Baselines3's PPO (the paper's library) at its documented defaults except
 # n_steps = 512 (SB3's is 2048) and a linear learning-rate schedule (3e-4 to 0 at total_frames). MlpPolicy (2x64
 # tanh actor and critic, Gaussian with a state-independent log std), VecNormalize on observations and rewards, 50 s
 # training episodes. dts 3x3 on the 1000 fixed targets at 1e7 frames: seed 0 80.5%, seed 1 69.5% (a fixed lr on

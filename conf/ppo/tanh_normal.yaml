@@ -1,7 +1,8 @@
 # @package _global_
 # `ppo=tanh_normal`: the TorchRL recipe before 2026-12-17 (a TanhNormal policy, 256 snakes x 16 steps, fixed lr 1e-3,
 # an entropy bonus, rewards x 0.01); it made results/table1/torchrl and results/table2/torchrl (dts 3x3 56.7-59.9%
-# at 1e7 frames, L = 3). Kept to reproduce those runs; `ppo=torchrl` (the default) learns more.
+# at 1e7 frames, L = 3). Kept to reproduce those runs statistically (its minibatches are now drawn by randperm, not
+# the replay buffer, and its update runs on ppo.update_threads); `ppo=torchrl` (the default) learns more.
 num_envs: 256
 threads: auto
 ppo:

@@ -1,6 +1,6 @@
 """SB3's PPO with a leaner update: the same minibatches, losses and optimiser steps, less Python per minibatch.
 
-The default recipe (`conf/ppo/sb3.yaml`) makes 1,280 gradient steps per 8,192-frame rollout (10 epochs x 128
+The `ppo=sb3` baseline (`conf/ppo/sb3.yaml`) makes 1,280 gradient steps per 8,192-frame rollout (10 epochs x 128
 minibatches of 64), and on one CPU thread SB3's `PPO.train` spends about as long on them as the snakes take to
 simulate the rollout: most of it is per-minibatch overhead (a `torch.distributions.Normal` built and validated,
 numpy-to-torch copies of every minibatch, module hooks, Adam's per-tensor loop), not arithmetic on a 2x64 MLP.

@@ -1,4 +1,4 @@
-"""PPO by Stable-Baselines3 (`train.py ppo=sb3`, the default recipe): the paper's library, in our run folder.
+"""PPO by Stable-Baselines3 (`train.py ppo=sb3`, the baseline): the paper's library, in our run folder.
 
 The run trains SB3's `PPO("MlpPolicy")` (as `spikingsoft.sb3.lean_ppo.LeanPPO`: SB3's update to the bit, with
 less overhead per minibatch; conf/ppo/sb3.yaml: SB3's documented defaults but n_steps 512 and a linear lr schedule; separate 2x64 tanh actor and critic, a diagonal Gaussian with a

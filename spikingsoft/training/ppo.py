@@ -76,7 +76,7 @@ class PPOConfig:
     """`fixed`, or `kl`: after every minibatch step the learning rate is divided by 1.5 when the policy's
     approximate KL from the behaviour policy exceeds 2·desired_kl and multiplied by 1.5 below desired_kl/2, within
     [lr_min, lr_max] (rsl_rl's adaptive schedule); `linear`: lr · (1 − frames / total_frames) at each
-    iteration, not below lr_min (CleanRL's annealing)."""
+    iteration, counted after that iteration's rollout, not below lr_min (SB3's progress_remaining)."""
     desired_kl: float = 0.01
     lr_min: float = 0.0
     lr_max: float = 1e-2
@@ -201,7 +201,7 @@ class Trainer:
         self.gae = GAE(gamma=self.ppo.gamma, lmbda=self.ppo.lmbda, value_network=self.critic, average_gae=False)
         self.flat = flatten_parameters(list(self.loss.parameters()))
         self.optim = torch.optim.Adam([self.flat], lr=self.ppo.lr, eps=self.ppo.adam_eps, fused=True)
-        self.reward_norm = (ReturnNorm(self.task.num_envs, self.ppo.gamma, clip=self.ppo.clip_reward)
+        self.reward_norm = (ReturnNorm(self.task.num_envs, self.ppo.gamma, clip=self.ppo.clip_reward).to(self.task.device)
                             if self.ppo.reward_norm == "return" else None)
         ent = ("loss_entropy", "entropy") if self.ppo.entropy_coeff > 0 else ()
         self.logged_keys = ("loss_objective", "loss_critic", *ent, "clip_fraction", "kl_approx")
@@ -220,7 +220,8 @@ class Trainer:
         envs = whole_number(cfg.get("num_envs", 16), "num_envs", 1)
         frames = envs * self.ppo.steps_per_env
         # one frame as the collector stores it (observation, readouts, their next-step copies, action and its
-        # distribution), the replay buffer's copy and the GAE temporaries: float32 words, rounded up
+        # distribution), the flat copy the update shuffles (and its shuffled copy) and the GAE temporaries: float32
+        # words, rounded up
         words = 4 * (2 * (snake.n_elements + 1) + 3 * (snake.n_elements + 1) + 8 * snake.segments + 16)
         check_memory(frames * words * 4 * 2, f"num_envs={envs} with ppo.steps_per_env={self.ppo.steps_per_env} "
                      f"({frames} frames per rollout)", "use fewer envs or a shorter rollout")
