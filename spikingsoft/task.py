@@ -172,6 +172,9 @@ class TargetReaching:
         self._kernel, self._whole = self._whole_step_loop(cfg.kernel)
         self._fused = self._whole if self._kernel == "fused" else None
         """The fused loop also runs traced steps, in chunks between samples."""
+        self.loop_threads: int | None = None
+        """Worker threads of the fused loop; None: torch's thread count at each step. A trainer sets it to keep its
+        own small tensor ops on one thread while the physics uses every core."""
         B, m = num_envs, snake_cfg.segments
         like = torch.zeros((), dtype=dtype, device=self.device)
         self.rod = self.snake.initial_state(B)
@@ -294,7 +297,9 @@ class TargetReaching:
         sim, snake, ctrl, r = self.snake.params, self.snake, self.controller, self.cfg.success_radius
         reached_before = self.reached
         tr: dict[str, list[Tensor]] | None = {} if trace is not None else None
-        if tr is None and self._whole is not None:
+        if tr is None and self._fused is not None:
+            ls = self._fused.run(ls, prep, self.target, self.substeps, threads=self.loop_threads)
+        elif tr is None and self._whole is not None:
             ls = self._whole.run(ls, prep, self.target, self.substeps)
         else:
             chunk = math.gcd(trace_every, signal_every) if self._fused is not None else 1

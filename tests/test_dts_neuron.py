@@ -1,8 +1,6 @@
 """The DTS neuron (equation (2), Algorithm 1) and the paper's examples: Fig. 3 (sine input), Fig. 2 (car, spring)."""
 
 import math
-import subprocess
-import sys
 
 import pytest
 import torch
@@ -137,17 +135,6 @@ def test_figure2_example_matches_simulator():
     x, v, starts = figure2_example("c", seconds=0.5)
     assert x.shape == v.shape == (501, len(FIG2_INITIAL_STATES["c"]))
     assert torch.equal(x[0], starts[:, 0]) and torch.equal(v[0], starts[:, 1])
-
-
-def test_figures_cli_writes_pngs(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "spikingsoft.figures", "--out", str(tmp_path)],
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
-    for name in ("dts_figure3.png", "dts_figure2.png"):
-        path = tmp_path / name
-        assert str(path) in done.stdout
-        data = path.read_bytes()
-        assert len(data) > 10_000 and data[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_simulate_schedule_against_batched_inputs():

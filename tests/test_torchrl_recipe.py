@@ -240,3 +240,16 @@ def test_default_path_and_shipped_policies_need_no_stable_baselines3(tmp_path):
     assert sb3.stderr.strip().splitlines()[-1] == (
         "error: ppo=sb3 needs Stable-Baselines3, which is not installed; install it with pip install -e '.[sb3]' "
         "(or train with the default ppo=torchrl).")
+
+
+def test_training_runs_physics_on_the_runs_threads_and_torch_ops_on_update_threads(tmp_path):
+    seen = []
+    t = Trainer(tiny_cfg(total=16), tmp_path)
+    assert t.task.kernel == "fused"
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        t.train(progress=False, on_iteration=lambda tr, m: seen.append((torch.get_num_threads(), tr.task.loop_threads)))
+        assert seen == [(1, 2)] and torch.get_num_threads() == 2 and t.task.loop_threads is None
+    finally:
+        torch.set_num_threads(before)

@@ -102,8 +102,9 @@ class PPOConfig:
     log_std_init: float = 0.0
     """The Gaussian's initial log std, in the controller's action units (learned after)."""
     update_threads: int = 1
-    """torch threads during the PPO update (collection steps the snakes on the run's `threads`): minibatches of 64
-    through 2x64 networks are too small to share between threads, a second one only adds synchronisation."""
+    """torch threads of the policy, GAE and the PPO update; the fused physics steps the snakes on the run's
+    `threads`. Minibatches of 64 and 64 snakes through 2x64 networks are too small to share between threads: on 2
+    cores a second one only added synchronisation (collection 2.84 s per 8192 frames against 2.75 s on one)."""
     compile: bool = False
     """torch.compile the minibatch loss (about a minute of compiling at the start; conf/ppo/torchrl.yaml sets it)."""
     obs_norm: str = "diag"
@@ -265,12 +266,23 @@ class Trainer:
     # --- training ----------------------------------------------------------------------------------------------
     def train(self, progress: bool = True, on_iteration=None) -> dict:
         """Train until total_frames; returns the last iteration's metrics."""
-        from .logs import RunLogger
-
         remaining = self.ppo.total_frames - self.frames
         if remaining <= 0:
             log.info("nothing to do: %d frames already trained", self.frames)
             return {}
+        threads = torch.get_num_threads()
+        if self.task.kernel == "fused":  # the physics on the run's threads, torch's small ops on update_threads
+            self.task.loop_threads = threads  # (the torch kernel's physics is torch's own ops: it keeps them all)
+            torch.set_num_threads(min(threads, self.ppo.update_threads))
+        try:
+            return self._train(progress, on_iteration, remaining)
+        finally:
+            torch.set_num_threads(threads)
+            self.task.loop_threads = None
+
+    def _train(self, progress: bool, on_iteration, remaining: int) -> dict:
+        from .logs import RunLogger
+
         logger = RunLogger(self.run_dir, first_iteration=self.iteration)
         collector = Collector(self.env, self.actor, frames_per_batch=self.frames_per_batch,
                               total_frames=-(-remaining // self.frames_per_batch) * self.frames_per_batch,
@@ -281,12 +293,7 @@ class Trainer:
         for data in collector:
             collect_s = time.perf_counter() - t_collect
             t0 = time.perf_counter()
-            threads = torch.get_num_threads()
-            torch.set_num_threads(min(threads, self.ppo.update_threads))
-            try:
-                metrics = self._update(data)
-            finally:
-                torch.set_num_threads(threads)
+            metrics = self._update(data)
             update_s = time.perf_counter() - t0
             self.iteration += 1
             self.frames += data.numel()
