@@ -321,25 +321,30 @@ def figure4_main(argv: list[str]) -> None:
         raise SystemExit(f"error: {e}") from None
 
 
-def read_success_curve(csv_path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """(frames, success rate) of a `python -m spikingsoft.paper curve` CSV (run, frames, success_rate, ...),
-    sorted by frames."""
+def read_success_curves(csv_path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """run -> (frames, success rate), sorted by frames, of a `python -m spikingsoft.paper curve` CSV (run, frames,
+    success_rate, ...); each run (one training seed) is a curve of its own."""
     import csv
 
-    rows = sorted((int(r["frames"]), float(r["success_rate"])) for r in csv.DictReader(open(csv_path)))
-    if not rows:
-        raise ConfigError(f"{str(csv_path)!r} holds no (frames, success_rate) rows.")
-    f, v = zip(*rows)
-    return np.asarray(f, dtype=float), np.asarray(v)
+    runs: dict[str, list[tuple[int, float]]] = {}
+    for r in csv.DictReader(open(csv_path)):
+        runs.setdefault(r["run"], []).append((int(r["frames"]), float(r["success_rate"])))
+    if not runs:
+        raise ConfigError(f"{str(csv_path)!r} holds no (run, frames, success_rate) rows.")
+    out = {}
+    for run, rows in runs.items():
+        f, v = zip(*sorted(rows))
+        out[run] = (np.asarray(f, dtype=float), np.asarray(v))
+    return out
 
 
 def draw_success(groups: dict[str, list[Path]], path: Path, title: str) -> Path:
-    """Success against frames, one line per group (label -> curve CSVs, one per seed): each seed thin, the mean
-    over seeds at the frames all of them reached bold."""
+    """Success against frames, one colour per group (label -> curve CSVs): each run (seed) thin, the mean over
+    the group's runs at the frames all of them reached bold."""
     fig = Figure(figsize=(7, 4.5), layout="constrained")
     ax = fig.subplots()
     for label, files in groups.items():
-        curves = [read_success_curve(f) for f in files]
+        curves = [c for f in files for c in read_success_curves(f).values()]
         common = sorted(set.intersection(*(set(f.tolist()) for f, _ in curves)))
         (line,) = ax.plot([], [])
         for f, v in curves:
@@ -347,7 +352,7 @@ def draw_success(groups: dict[str, list[Path]], path: Path, title: str) -> Path:
         if common:
             mean = [np.mean([v[list(f).index(x)] for f, v in curves]) for x in common]
             ax.plot(common, 100 * np.asarray(mean), lw=2, color=line.get_color(), marker="o",
-                    label=f"{label} ({len(files)} seed{'s' if len(files) != 1 else ''}, mean bold)")
+                    label=f"{label} ({len(curves)} seed{'s' if len(curves) != 1 else ''}, mean bold)")
     ax.set_xlabel("frames")
     ax.set_ylabel("success rate (%)")
     ax.set_title(title, fontsize=10)
@@ -361,7 +366,7 @@ def success_main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(prog="python -m spikingsoft.figures success",
                                      description="Success rate against training frames, one line per group.")
     parser.add_argument("groups", nargs="+", metavar="LABEL=CSV[,CSV...]",
-                        help="a label and the success_vs_frames.csv of each of its seeds")
+                        help="a label and its curve CSVs (python -m spikingsoft.paper curve; each run a seed)")
     parser.add_argument("--out", required=True, help="the PNG to write")
     parser.add_argument("--title", default="Success on the evaluation targets against training frames")
     args = parser.parse_args(argv)

@@ -144,13 +144,14 @@ def test_dts_figures_cli_unchanged(tmp_path):
 
 
 def test_success_figure_reads_curve_csvs_and_refuses_a_malformed_group(tmp_path, capsys):
-    from spikingsoft.figures import read_success_curve
+    from spikingsoft.figures import read_success_curves
 
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
-    a.write_text("run,frames,success_rate,game_time_mean\nr,3000,0.5,30\nr,1000,0.25,40\n")
+    a.write_text("run,frames,success_rate,game_time_mean\nr0,3000,0.5,30\nr1,1000,0.5,40\nr0,1000,0.25,40\n")
     b.write_text("run,frames,success_rate,game_time_mean\nr,1000,0.75,40\n")
-    f, v = read_success_curve(a)
-    assert f.tolist() == [1000.0, 3000.0] and v.tolist() == [0.25, 0.5]  # sorted by frames
+    curves = read_success_curves(a)  # one curve per run (seed), sorted by frames
+    assert sorted(curves) == ["r0", "r1"] and curves["r0"][0].tolist() == [1000.0, 3000.0]
+    assert curves["r0"][1].tolist() == [0.25, 0.5] and curves["r1"][1].tolist() == [0.5]
     out = tmp_path / "fig" / "success.png"
     main(["success", f"torchrl={a},{b}", f"sb3={b}", "--out", str(out)])
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"wrote {out}" in capsys.readouterr().out
