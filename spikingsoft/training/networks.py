@@ -86,10 +86,10 @@ class RunningNorm(nn.Module):
 
 def make_actor_critic(obs_dim: int, action_dim: int, low: float, high: float, hidden: list[int],
                       dtype: torch.dtype = torch.float32, device: str | torch.device = "cpu", obs_norm: str = "diag",
-                      distribution: str = "tanh_normal", init: str = "default", log_std_init: float = 0.0):
+                      distribution: str = "gaussian", init: str = "orthogonal", log_std_init: float = 0.0):
     """(actor, critic, norm). actor: observation (B, obs_dim) -> action (B, action_dim), action_log_prob (B,);
-    critic: observation -> state_value (B, 1). Arguments after `device`: module docstring (the defaults are what
-    checkpoints written before these settings existed used)."""
+    critic: observation -> state_value (B, 1). Arguments after `device`: module docstring (the defaults are the
+    default recipe's)."""
     if distribution not in DISTRIBUTIONS:
         raise ValueError(f"distribution={distribution!r}; accepted: {', '.join(DISTRIBUTIONS)}")
     norm = RunningNorm(obs_dim, mode=obs_norm).to(device=device, dtype=dtype)
@@ -134,10 +134,12 @@ def orthogonal_init(net: nn.Module, head_gain: float, hidden_gain: float = 2.0**
 def trained_actor(task, run_cfg: dict, actor_state: dict):
     """The actor a run's config describes (hidden sizes, normaliser) for `task`, with its saved weights, in eval
     mode: what evaluation and the shipped-policy loader play."""
+    from .ppo import BEFORE_RECIPE_KEYS
+
     lo, hi = task.controller.action_bounds
-    ppo = run_cfg.get("ppo", {})
+    ppo = {**BEFORE_RECIPE_KEYS, **run_cfg.get("ppo", {})}  # a run's config lacks what did not exist yet
     actor, _, _ = make_actor_critic(task.obs_dim, task.action_dim, lo, hi, list(ppo.get("hidden", [64, 64])),
                                     task.dtype, task.device, obs_norm=ppo.get("obs_norm", "diag"),
-                                    distribution=ppo.get("distribution", "tanh_normal"))
+                                    distribution=ppo["distribution"])
     actor.load_state_dict(actor_state)
     return actor.eval()
