@@ -167,7 +167,10 @@ def test_sampled_policy_is_reproducible_and_differs_from_the_deterministic_one(t
     torch.manual_seed(3)
     b = checkpoint_policy(task, ck, sample=True)(obs)
     assert torch.equal(a, b) and torch.equal(det, checkpoint_policy(task, ck)(obs))
-    assert float((a - det).abs().mean()) > 0.1 and float(a.abs().max()) <= 3.25  # draws, within the bounds
+    # draws of the Gaussian around its mean (unbounded: the controller clips them), at the policy's own std
+    scale = [v for k, v in ck["actor"].items() if k.endswith("state_independent_scale")][0].exp()
+    z = (a - det) / scale
+    assert abs(float(z.std()) - 1.0) < 0.15 and abs(float(z.mean())) < 0.2, (z.mean(), z.std())
 
 
 def test_sampled_evaluation_is_labelled(trained_run, tmp_path):
