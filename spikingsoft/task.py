@@ -30,6 +30,7 @@ from .settings import from_dict
 from .physics import RodState, Snake, SnakeConfig, is_destroyed, substep
 from .physics.compiled import maybe_compiled
 from .physics.stepper import SimParams
+from .loop_state import LoopState
 
 log = logging.getLogger(__name__)
 
@@ -83,23 +84,6 @@ class TaskConfig:
     def from_dict(cls, d: dict) -> "TaskConfig":
         """Build from a plain dict; unknown keys are refused by name."""
         return from_dict(cls, d, "env")
-
-
-class LoopState(NamedTuple):
-    """What the inner loop carries from substep to substep (batch last)."""
-
-    rod: RodState
-    ctrl: tuple[Tensor, ...]
-    destroyed: Tensor
-    """(B,) bool."""
-    reached: Tensor
-    """(B,) bool, the head has touched the target."""
-    active: Tensor
-    """(B,) substeps played in this env step before freezing (for the game time)."""
-    silent: Tensor
-    """(B,) (substep, segment) pairs with zero torque in this env step."""
-    torque: Tensor
-    """(m, B) the last substep's torques, N·m."""
 
 
 def control_substep(ls: LoopState, prep: tuple[Tensor, ...], target: Tensor, sim: SimParams, snake: Snake,

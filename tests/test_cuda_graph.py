@@ -6,7 +6,8 @@ import torch
 from spikingsoft.config import build_task
 from spikingsoft.errors import ConfigError
 from spikingsoft.fused.cuda_graph import GraphedLoop
-from spikingsoft.task import LoopState, _bound_step, control_substep
+from spikingsoft.loop_state import LoopState
+from spikingsoft.task import _bound_step, control_substep
 
 
 class ReplayByRerunning:

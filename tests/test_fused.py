@@ -9,7 +9,8 @@ from spikingsoft.errors import ConfigError
 from spikingsoft.fused import FusedLoop, unsupported_reason
 from spikingsoft.physics import RodState
 from spikingsoft.physics.pyelastica_reference import ReferenceSnake, trajectory_states
-from spikingsoft.task import LoopState, control_substep
+from spikingsoft.loop_state import LoopState
+from spikingsoft.task import control_substep
 
 from test_physics_pyelastica import gamma_pattern, max_errors, to_torch, travelling_wave
 
@@ -198,3 +199,14 @@ def test_fused_and_torch_tasks_agree_over_an_env_step_prefix():
     for key in ("head_distance", "node_positions", "membrane", "silence", "active_substeps"):
         assert torch.allclose(outs[0].info[key], outs[1].info[key], atol=1e-12, rtol=0), key
     assert torch.equal(outs[0].reward, outs[1].reward) or torch.allclose(outs[0].reward, outs[1].reward, atol=1e-10)
+
+
+def test_fused_loop_does_not_import_the_task():
+    """The shared state type lives below both, so the fused loop loads without `spikingsoft.task` (no cycle)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, spikingsoft.fused.loop, spikingsoft.fused.cuda_graph; "
+            "print(sorted(m for m in sys.modules if m.startswith('spikingsoft.task')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

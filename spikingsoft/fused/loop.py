@@ -23,6 +23,7 @@ from ..controllers import Controller
 from ..controllers.cpg import CPGController
 from ..controllers.dts import DTSController
 from ..controllers.torque import TorqueController
+from ..loop_state import LoopState
 from ..physics import RodState, Snake
 from .build import load
 
@@ -125,12 +126,10 @@ class FusedLoop:
         return [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
 
     def run(self, ls, prep: tuple[Tensor, ...], target: Tensor, substeps: int, threads: int | None = None):
-        """ls: a `task.LoopState` (batch last), prep the controller's per-step constants, target (2, B).
+        """ls: a `LoopState` (batch last), prep the controller's per-step constants, target (2, B).
 
         Returns the LoopState after `substeps` substeps; the inputs are not modified (the outputs are new tensors).
         """
-        from ..task import LoopState
-
         dtype = self.snake.dtype
         own = lambda t: t.to(dtype).contiguous().clone()
         rod = RodState(*(own(t) for t in ls.rod))
