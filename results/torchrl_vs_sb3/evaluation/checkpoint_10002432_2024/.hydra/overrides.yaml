@@ -1,0 +1,3 @@
+- checkpoint=[outputs/trl_dts_3x3_seed0,outputs/trl_dts_3x3_seed1]
+- episodes=1000
+- threads=1

@@ -1,0 +1,4 @@
+- checkpoint=[outputs/trl_dts_3x3_seed0,outputs/trl_dts_3x3_seed1]
+- episodes=300
+- eval_seed=7
+- threads=1
