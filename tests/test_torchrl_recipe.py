@@ -253,3 +253,43 @@ def test_training_runs_physics_on_the_runs_threads_and_torch_ops_on_update_threa
         assert seen == [(1, 2)] and torch.get_num_threads() == 2 and t.task.loop_threads is None
     finally:
         torch.set_num_threads(before)
+
+
+def test_compiled_gradient_step_is_the_eager_step_and_its_state_is_adams(tmp_path):
+    """`ppo.compile` runs loss, gradient, clip and Adam as one compiled graph (sgd_step.CompiledStep). From the same
+    networks, observation statistics and minibatches it gives the parameters, Adam state and logged losses of
+    backward + clip_grad_norm_ + torch.optim.Adam, and a checkpoint of it resumes as any Adam state does."""
+    g = torch.Generator().manual_seed(3)
+    stats = torch.randn(200, 23, generator=g) * 3 + 1
+    batches = [(torch.randn(16, 23, generator=g) * 3 + 1, torch.randn(16, 6, generator=g),
+                torch.randn(16, generator=g) - 8, torch.randn(16, 1, generator=g) * 5,
+                torch.randn(16, 1, generator=g)) for _ in range(6)]
+    runs = {}
+    for compiled in (False, True):
+        cfg = tiny_cfg()
+        cfg["ppo"] = {**cfg["ppo"], "compile": compiled, "max_grad_norm": 0.5, "lr": 1e-2}
+        t = Trainer(cfg, tmp_path / str(compiled))
+        t.norm.update(stats)
+        parts = [t.sgd_step(*mb) for mb in batches]
+        runs[compiled] = (t, torch.stack(parts))
+    (eager, eager_parts), (comp, comp_parts) = runs[False], runs[True]
+    assert not torch.equal(eager.flat, Trainer(tiny_cfg(), tmp_path / "fresh").flat)  # the steps moved it
+    torch.testing.assert_close(comp.flat.detach(), eager.flat.detach(), rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(comp_parts, eager_parts, rtol=1e-4, atol=1e-6)
+    se, sc = eager.optim.state_dict()["state"][0], comp.optim.state_dict()["state"][0]
+    assert float(sc["step"]) == float(se["step"]) == len(batches)
+    for k in ("exp_avg", "exp_avg_sq"):
+        torch.testing.assert_close(sc[k], se[k], rtol=1e-4, atol=1e-5 * float(se[k].abs().max()))  # round-off
+    # the actor's own modules see the new values (the step writes into the flat parameter they are views of)
+    obs = stats[:5]
+    torch.testing.assert_close(comp.actor(observation=obs)[1], eager.actor(observation=obs)[1], rtol=1e-5, atol=1e-6)
+    # resume: the restored Adam state is the one the next compiled step updates
+    comp.save()
+    ck = ckpt_io.load(tmp_path / "True")
+    assert ck["config"]["ppo"]["compile"] is True
+    again = Trainer(ck["config"], tmp_path / "resumed", resume=ck)
+    torch.testing.assert_close(again.flat.detach(), comp.flat.detach(), rtol=0, atol=0)
+    again.sgd_step(*batches[0])
+    eager.sgd_step(*batches[0])
+    assert float(again.optim.state_dict()["state"][0]["step"]) == len(batches) + 1
+    torch.testing.assert_close(again.flat.detach(), eager.flat.detach(), rtol=1e-5, atol=1e-6)

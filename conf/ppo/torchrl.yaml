@@ -37,6 +37,6 @@ ppo:
   log_std_init: 0.0
   obs_norm: diag           # running mean/std per feature, clipped to +-10
   update_threads: 1        # the PPO update's torch threads (64-sample minibatches gain nothing from more)
-  compile: true            # torch.compile the minibatch loss (about a minute at the start)
+  compile: true            # torch.compile each gradient step: loss, gradient, clip, Adam (about a minute at the start)
   checkpoint_every: 20     # iterations
   snapshots: [1000000, 3000000, 5000000, 7000000]

@@ -8,8 +8,9 @@ end. Resuming restores networks, optimiser, normalisers, RNG states and counters
 The default recipe (conf/ppo/torchrl.yaml) is PPO as Stable-Baselines3 runs it, in TorchRL: a state-independent
 Gaussian with orthogonal initialisation, observations by running mean/std clipped at 10, rewards by the running std
 of the discounted return, MSE value loss, Adam eps 1e-5, no entropy bonus, lr 3e-4 annealed linearly to 0, 50 s
-episodes, 8192 frames per update in minibatches of 64 for 10 epochs. `ppo.compile` compiles the minibatch loss
-(forward and backward) with torch.compile: one gradient step of the 2x64 networks then costs about half.
+episodes, 8192 frames per update in minibatches of 64 for 10 epochs. `ppo.compile` compiles each gradient step
+(loss, gradient, clip and Adam: `sgd_step.CompiledStep`) into one graph: a step of the 2x64 networks then costs
+about a fifth of the eager one.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from . import checkpoint as ckpt_io
 from .networks import DISTRIBUTIONS, INITS, OBS_NORMS, make_actor_critic
 from .flat_params import flatten_parameters
 from .reward_norm import ReturnNorm
+from .sgd_step import CompiledStep, EagerStep, MinibatchLoss
 
 log = logging.getLogger(__name__)
 
@@ -106,7 +108,8 @@ class PPOConfig:
     `threads`. Minibatches of 64 and 64 snakes through 2x64 networks are too small to share between threads: on 2
     cores a second one only added synchronisation (collection 2.84 s per 8192 frames against 2.75 s on one)."""
     compile: bool = False
-    """torch.compile the minibatch loss (about a minute of compiling at the start; conf/ppo/torchrl.yaml sets it)."""
+    """torch.compile each gradient step: loss, gradient, clip and Adam in one graph (`sgd_step.CompiledStep`; about a
+    minute of compiling at the start; conf/ppo/torchrl.yaml sets it)."""
     obs_norm: str = "diag"
     """Observation normaliser (networks.RunningNorm): `diag` or `whiten`. The dataclass default is what
     checkpoints written before this setting existed used; conf/ppo/torchrl.yaml sets the recipe's choice."""
@@ -208,8 +211,9 @@ class Trainer:
         self.logged_keys = ("loss_objective", "loss_critic", *ent, "clip_fraction", "kl_approx")
         """What `minibatch_loss` returns in its second output, in order (kl_approx last)."""
         self.minibatch_loss = MinibatchLoss(self.loss, self.logged_keys)
-        if self.ppo.compile:  # the module, not a bound method of the trainer (whose attributes dynamo would then
-            self.minibatch_loss = torch.compile(self.minibatch_loss)  # re-read, TensorDicts included, every call)
+        step = CompiledStep if self.ppo.compile else EagerStep
+        self.sgd_step = step(self.minibatch_loss, self.flat, self.optim, self.ppo.max_grad_norm, LOSS_KEYS)
+        """One gradient step on a minibatch given as tensors in LOSS_KEYS order -> the logged loss outputs."""
         self.iteration, self.frames = 0, 0
         if resume is not None:
             self._restore(resume)
@@ -339,19 +343,17 @@ class Trainer:
         with torch.no_grad():
             self.gae(train)
         flat = train.select(*LOSS_KEYS).reshape(-1)  # only what the loss reads: shuffling stays cheap
+        columns = tuple(flat.get(k) for k in LOSS_KEYS)
         mb_size = min(self.ppo.minibatch_size, flat.numel())
         if self.ppo.lr_schedule == "linear":  # SB3's progress_remaining, counted after this rollout
             frames = self.frames + data.numel()
             self._set_lr(max(self.ppo.lr_min, self.ppo.lr * (1.0 - frames / self.ppo.total_frames)))
         logged: list[torch.Tensor] = []
         for _ in range(self.ppo.epochs):  # each epoch: every frame once, in a new random order (the last
-            shuffled = flat[torch.randperm(flat.numel(), device=flat.device)]  # partial minibatch dropped)
+            order = torch.randperm(flat.numel(), device=flat.device)  # partial minibatch dropped)
+            shuffled = tuple(c[order] for c in columns)
             for i in range(flat.numel() // mb_size):
-                loss, parts = self.minibatch_loss(shuffled[i * mb_size:(i + 1) * mb_size])
-                self.flat.grad.zero_()  # the layers' grads are views of it (flat_params)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(self.flat, self.ppo.max_grad_norm)
-                self.optim.step()
+                parts = self.sgd_step(*(c[i * mb_size:(i + 1) * mb_size] for c in shuffled))
                 logged.append(parts)
                 if self.ppo.lr_schedule == "kl":
                     self._adapt_lr(parts[-1].item())
@@ -375,22 +377,6 @@ class Trainer:
     def _set_lr(self, lr: float) -> None:
         for group in self.optim.param_groups:
             group["lr"] = lr
-
-
-class MinibatchLoss(torch.nn.Module):
-    """ClipPPOLoss on one minibatch -> (the total loss to minimise, the `keys` of its output as one detached
-    vector for the logs); a module of its own so that torch.compile captures the loss and the log values together."""
-
-    def __init__(self, loss: ClipPPOLoss, keys: tuple[str, ...]):
-        super().__init__()
-        self.loss, self.keys = loss, keys
-
-    def forward(self, mb: TensorDict) -> tuple[torch.Tensor, torch.Tensor]:
-        out = self.loss(mb)
-        total = out["loss_objective"] + out["loss_critic"]
-        if "loss_entropy" in out.keys():
-            total = total + out["loss_entropy"]
-        return total, torch.stack([out[k].detach().mean().to(total.dtype) for k in self.keys])
 
 
 def flat_adam_state(state: dict) -> dict:
