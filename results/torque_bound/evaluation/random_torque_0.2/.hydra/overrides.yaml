@@ -1,0 +1,5 @@
+- policy=random
+- controller=torque
+- controller.torque_limit=0.2
+- episodes=1000
+- threads=1

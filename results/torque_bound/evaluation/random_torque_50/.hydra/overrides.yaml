@@ -1,0 +1,5 @@
+- policy=random
+- controller=torque
+- controller.torque_limit=50
+- episodes=1000
+- threads=1
