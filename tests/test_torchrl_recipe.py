@@ -126,6 +126,7 @@ def test_default_recipe_is_torchrl_and_the_dataclass_is_the_config():
     ({"init": "xavier"}, "ppo.init='xavier' is not valid; accepted: orthogonal, default."),
     ({"log_std_init": 7}, "ppo.log_std_init=7 is not valid: it must be a number in [-5, 5]"),
     ({"adam_eps": 0}, "ppo.adam_eps=0 is not valid: it must be positive."),
+    ({"obs_norm_update": "episode"}, "ppo.obs_norm_update='episode' is not valid; accepted: rollout, step."),
 ])
 def test_recipe_errors_are_one_sentence(patch, needle):
     with pytest.raises(ConfigError) as e:

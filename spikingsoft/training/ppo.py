@@ -38,6 +38,7 @@ from .networks import DISTRIBUTIONS, INITS, OBS_NORMS, make_actor_critic
 from .flat_params import flatten_parameters
 from .reward_norm import ReturnNorm
 from .sgd_step import CompiledStep, EagerStep, MinibatchLoss
+from .step_norm import NORM_KEY, StepObsNorm, prenormalised
 
 log = logging.getLogger(__name__)
 
@@ -54,8 +55,11 @@ LR_SCHEDULES = ("fixed", "kl", "linear")
 REWARD_NORMS = ("return", "scale")
 """PPOConfig.reward_norm values."""
 
+OBS_NORM_UPDATES = ("rollout", "step")
+"""PPOConfig.obs_norm_update values."""
+
 BEFORE_RECIPE_KEYS = {"distribution": "tanh_normal", "init": "default", "adam_eps": 1e-8, "reward_norm": "scale",
-                      "log_std_init": 0.0, "compile": False}
+                      "log_std_init": 0.0, "compile": False, "obs_norm_update": "rollout"}
 """What a run whose config lacks these keys (written before 2026-12-17) trained with: its checkpoint resumes and
 plays as it was trained."""
 
@@ -113,6 +117,10 @@ class PPOConfig:
     obs_norm: str = "diag"
     """Observation normaliser (networks.RunningNorm): `diag` or `whiten`. The dataclass default is what
     checkpoints written before this setting existed used; conf/ppo/torchrl.yaml sets the recipe's choice."""
+    obs_norm_update: str = "rollout"
+    """When the observation statistics learn: `rollout`, once per iteration after the update (the policy carries
+    the normaliser and acts on raw observations); `step`, at every env step before the policy acts, as
+    Stable-Baselines3's VecNormalize (step_norm.StepObsNorm: the normalised observations are stored and trained on)."""
     checkpoint_every: int = 20
     snapshots: tuple[int, ...] = ()
     """Frame counts at which a copy of the checkpoint is kept as snapshots/checkpoint_<frames>.pt (the first
@@ -130,7 +138,8 @@ class PPOConfig:
                        positive=("lr", "time_limit", "reward_scale", "clip_epsilon", "max_grad_norm", "clip_reward",
                                  "adam_eps"),
                        nonnegative=("entropy_coeff", "critic_coeff"), schedules=LR_SCHEDULES)
-        for key, accepted in (("distribution", DISTRIBUTIONS), ("init", INITS), ("reward_norm", REWARD_NORMS)):
+        for key, accepted in (("distribution", DISTRIBUTIONS), ("init", INITS), ("reward_norm", REWARD_NORMS),
+                              ("obs_norm_update", OBS_NORM_UPDATES)):
             if getattr(c, key) not in accepted:
                 raise ConfigError(f"ppo.{key}={getattr(c, key)!r} is not valid; accepted: {', '.join(accepted)}.")
         if not (isinstance(c.log_std_init, (int, float)) and -5.0 <= c.log_std_init <= 5.0):
@@ -196,13 +205,20 @@ class Trainer:
             obs_norm=self.ppo.obs_norm, distribution=self.ppo.distribution, init=self.ppo.init,
             log_std_init=self.ppo.log_std_init,
         )
+        if self.ppo.obs_norm_update == "step":  # collect, GAE and train on the observations normalised at each step
+            self.env.append_transform(StepObsNorm(self.norm))
+            self.policy, self.value = prenormalised(self.actor, self.critic)
+        else:  # the normaliser inside the policy, frozen between updates
+            self.policy, self.value = self.actor, self.critic
+        self.loss_keys = (NORM_KEY if self.ppo.obs_norm_update == "step" else "observation", *LOSS_KEYS[1:])
+        """What the loss reads from a minibatch, in the order `sgd_step` takes it."""
         self.loss = ClipPPOLoss(
-            self.actor, self.critic, clip_epsilon=self.ppo.clip_epsilon, entropy_bonus=self.ppo.entropy_coeff > 0,
+            self.policy, self.value, clip_epsilon=self.ppo.clip_epsilon, entropy_bonus=self.ppo.entropy_coeff > 0,
             entropy_coeff=self.ppo.entropy_coeff, critic_coeff=self.ppo.critic_coeff,
             loss_critic_type=self.ppo.loss_critic_type, normalize_advantage=self.ppo.normalize_advantage,
             functional=False,  # the modules' own parameters: the same gradients, without rebuilding parameter
         )  # TensorDicts on every call (a compiled minibatch step took 1.8x as long with them)
-        self.gae = GAE(gamma=self.ppo.gamma, lmbda=self.ppo.lmbda, value_network=self.critic, average_gae=False)
+        self.gae = GAE(gamma=self.ppo.gamma, lmbda=self.ppo.lmbda, value_network=self.value, average_gae=False)
         self.flat = flatten_parameters(list(self.loss.parameters()))
         self.optim = torch.optim.Adam([self.flat], lr=self.ppo.lr, eps=self.ppo.adam_eps, fused=True)
         self.reward_norm = (ReturnNorm(self.task.num_envs, self.ppo.gamma, clip=self.ppo.clip_reward).to(self.task.device)
@@ -212,8 +228,8 @@ class Trainer:
         """What `minibatch_loss` returns in its second output, in order (kl_approx last)."""
         self.minibatch_loss = MinibatchLoss(self.loss, self.logged_keys)
         step = CompiledStep if self.ppo.compile else EagerStep
-        self.sgd_step = step(self.minibatch_loss, self.flat, self.optim, self.ppo.max_grad_norm, LOSS_KEYS)
-        """One gradient step on a minibatch given as tensors in LOSS_KEYS order -> the logged loss outputs."""
+        self.sgd_step = step(self.minibatch_loss, self.flat, self.optim, self.ppo.max_grad_norm, self.loss_keys)
+        """One gradient step on a minibatch given as tensors in `loss_keys` order -> the logged loss outputs."""
         self.iteration, self.frames = 0, 0
         if resume is not None:
             self._restore(resume)
@@ -288,7 +304,7 @@ class Trainer:
         from .logs import RunLogger
 
         logger = RunLogger(self.run_dir, first_iteration=self.iteration)
-        collector = Collector(self.env, self.actor, frames_per_batch=self.frames_per_batch,
+        collector = Collector(self.env, self.policy, frames_per_batch=self.frames_per_batch,
                               total_frames=-(-remaining // self.frames_per_batch) * self.frames_per_batch,
                               auto_register_policy_transforms=False)
         bar = _progress(self.ppo.total_frames, self.frames, progress)
@@ -342,8 +358,8 @@ class Trainer:
         train.set(("next", "reward"), scaled)
         with torch.no_grad():
             self.gae(train)
-        flat = train.select(*LOSS_KEYS).reshape(-1)  # only what the loss reads: shuffling stays cheap
-        columns = tuple(flat.get(k) for k in LOSS_KEYS)
+        flat = train.select(*self.loss_keys).reshape(-1)  # only what the loss reads: shuffling stays cheap
+        columns = tuple(flat.get(k) for k in self.loss_keys)
         mb_size = min(self.ppo.minibatch_size, flat.numel())
         if self.ppo.lr_schedule == "linear":  # SB3's progress_remaining, counted after this rollout
             frames = self.frames + data.numel()
@@ -357,7 +373,8 @@ class Trainer:
                 logged.append(parts)
                 if self.ppo.lr_schedule == "kl":
                     self._adapt_lr(parts[-1].item())
-        self.norm.update(data["observation"])
+        if self.ppo.obs_norm_update == "rollout":
+            self.norm.update(data["observation"])
         means = torch.stack(logged).mean(0).tolist()
         stats.update(zip(self.logged_keys, means))
         if self.ppo.distribution == "gaussian":
