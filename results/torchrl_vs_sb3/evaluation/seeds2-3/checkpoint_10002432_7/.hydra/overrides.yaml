@@ -1,0 +1,4 @@
+- checkpoint=[outputs/trl_dts_3x3_seed2]
+- episodes=300
+- eval_seed=7
+- threads=1
