@@ -1,0 +1,4 @@
+- checkpoint=[outputs/ablate/envs16x512_s101/snapshots/checkpoint_1007616.pt]
+- episodes=300
+- eval_seed=7
+- threads=1
