@@ -208,10 +208,11 @@ class Trainer:
         if self.ppo.obs_norm_update == "step":  # collect, GAE and train on the observations normalised at each step
             self.env.append_transform(StepObsNorm(self.norm))
             self.policy, self.value = prenormalised(self.actor, self.critic)
+            self.loss_keys = (NORM_KEY, *LOSS_KEYS[1:])
         else:  # the normaliser inside the policy, frozen between updates
             self.policy, self.value = self.actor, self.critic
-        self.loss_keys = (NORM_KEY if self.ppo.obs_norm_update == "step" else "observation", *LOSS_KEYS[1:])
-        """What the loss reads from a minibatch, in the order `sgd_step` takes it."""
+            self.loss_keys = LOSS_KEYS
+        """loss_keys: what the loss reads from a minibatch, in the order `sgd_step` takes it."""
         self.loss = ClipPPOLoss(
             self.policy, self.value, clip_epsilon=self.ppo.clip_epsilon, entropy_bonus=self.ppo.entropy_coeff > 0,
             entropy_coeff=self.ppo.entropy_coeff, critic_coeff=self.ppo.critic_coeff,
