@@ -1,0 +1,4 @@
+- checkpoint=[outputs/ablate/default_s101/checkpoint.pt]
+- episodes=300
+- eval_seed=7
+- threads=1

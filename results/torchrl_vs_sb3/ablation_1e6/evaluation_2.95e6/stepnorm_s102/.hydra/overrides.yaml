@@ -1,0 +1,4 @@
+- checkpoint=[outputs/ablate/stepnorm_s102/checkpoint.pt]
+- episodes=300
+- eval_seed=7
+- threads=1
