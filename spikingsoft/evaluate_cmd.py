@@ -119,7 +119,7 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
     return {
         "label": label, "controller": run_cfg["controller"]["name"], "snake": f"{snake['segments']}x{snake['nodes']}",
         "seed": run_cfg.get("seed"), "policy": c["policy"], "metrics": metrics, "episodes_csv": str(episodes_csv),
-        "recordings": [str(p) for p in rrds], "seconds": time.perf_counter() - t0,
+        "recordings": [str(p) for p in rrds], "seconds": time.perf_counter() - t0, "physics": task.physics,
     }
 
 

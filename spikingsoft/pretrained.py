@@ -162,6 +162,7 @@ def add(name: str, run: str | Path, evaluation: str | Path, command: str) -> dic
         "silence": m["silence_rate"], "command": command, "label": check["label"],
         "trainer": _trainer(ck),
         "first_episodes": [int(r.split(",")[3]) for r in rows],
+        "physics": check["physics"],  # the arithmetic those episodes were played with (TargetReaching.physics)
     }
     write_index(index)
     return index[name]

@@ -214,6 +214,16 @@ class TargetReaching:
         """The inner loop in use: 'fused', 'cuda_graph' or 'torch'."""
         return self._kernel
 
+    @property
+    def physics(self) -> str:
+        """The arithmetic that steps the rods, as evaluations record it: 'fused-<fused.build.ARITHMETIC>',
+        'cuda_graph' or 'torch'. Episodes replay exactly only under the same arithmetic (and CPU rounding)."""
+        if self._kernel == "fused":
+            from .fused.build import ARITHMETIC
+
+            return f"fused-{ARITHMETIC}"
+        return self._kernel
+
     # --- sizes -------------------------------------------------------------------------------------------------
     @property
     def obs_dim(self) -> int:

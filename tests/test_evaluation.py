@@ -123,6 +123,9 @@ def test_evaluate_checkpoint_writes_table_metrics_and_recording(trained_run, tmp
     m = json.loads((out / "metrics.json").read_text())
     assert m["runs"][0]["metrics"]["episodes"] == 3 and m["runs"][0]["controller"] == "dts"
     assert m["runs"][0]["frames"] == torch.load(trained_run / "checkpoint.pt", weights_only=False)["frames"] == 16
+    from spikingsoft.fused.build import ARITHMETIC  # the arithmetic the episodes were played with, for replays
+
+    assert m["runs"][0]["physics"] == f"fused-{ARITHMETIC}"
     assert (out / "table.md").read_text().startswith("| Algorithm |")
     rows = (out / "episodes_dts_3x3_seed0.csv").read_text().splitlines()
     assert len(rows) == 4 and rows[0].endswith(",destroyed,closest")

@@ -19,9 +19,12 @@ CFG = {
 }
 
 
+EPISODES = 256  # the success rate of 64 moves by 5-10 points when the kernel's round-off changes (results/round_off/)
+
+
 def score(trainer: Trainer, targets) -> dict:
-    """The policy as it trains (sampled actions, a fixed draw) on 64 fixed targets, 15 s each."""
-    task = build_task({**CFG, "env": {**CFG["env"], "time_limit": 15.0}}, num_envs=64, seed=5)
+    """The policy as it trains (sampled actions, a fixed draw) on EPISODES fixed targets, 15 s each."""
+    task = build_task({**CFG, "env": {**CFG["env"], "time_limit": 15.0}}, num_envs=EPISODES, seed=5)
     torch.manual_seed(0)
     return run_episodes(task, actor_policy(trainer.actor, sample=True), targets).metrics()
 
@@ -29,13 +32,13 @@ def score(trainer: Trainer, targets) -> dict:
 def test_short_training_improves_the_policy(tmp_path):
     torch.set_num_threads(1)
     trainer = Trainer(CFG, tmp_path)
-    targets = evaluation_targets(64, seed=11, center=(3.0, 0.0), radius=2.0)
+    targets = evaluation_targets(EPISODES, seed=11, center=(3.0, 0.0), radius=2.0)
     before = score(trainer, targets)
     trainer.train(progress=False)
     after = score(trainer, targets)
     print("before", before, "\nafter", after)
-    # measured (2026-12-17, AMD EPYC): success 9.4% -> 28.1%, reward -180 -> -158; training success 14% over the
-    # first three updates, 25% over the last three
+    # measured (2026-12-18, AMD EPYC, arithmetic 2): success 10.9% -> 32.0% of 256, reward -180 -> -153; on 64
+    # targets (2026-12-17, arithmetic 1) 9.4% -> 28.1%, and under arithmetic 2 15.6% -> 23.4%
     assert after["success_rate"] >= before["success_rate"] + 0.1, (before, after)
     assert after["total_reward_mean"] > before["total_reward_mean"] + 10, (before, after)
     train = [v for _, v in read_scalars(tmp_path)["success_rate"]]

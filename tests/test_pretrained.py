@@ -17,6 +17,8 @@ from spikingsoft.pretrained import PRETRAINED, load_policy, resolve, shipped
 from spikingsoft.training import checkpoint as ckpt_io
 from spikingsoft.training.ppo import Trainer
 
+from replay import same_arithmetic, within_noise
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -86,14 +88,18 @@ def test_shipped_policy_evaluates_like_its_index_says(name, tmp_path):
                         f"batch={n}", "threads=1", f"eval_seed={entry['eval_seed']}", f"hydra.run.dir={tmp_path}"],
                        capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
-    m = json.loads((tmp_path / "metrics.json").read_text())["runs"][0]["metrics"]
+    run = json.loads((tmp_path / "metrics.json").read_text())["runs"][0]
+    m = run["metrics"]
     got = [int(x) for x in (tmp_path / f"episodes_{entry['label']}.csv").read_text().splitlines()[1:]
            for x in [x.split(",")[3]]]
     # the outcome of each of these episodes, as committed. A different CPU's round-off may flip a close call; a
     # vanilla torque policy's trajectories follow the CPU's vector ISA much further (tests/test_results.py: 6-14 of
     # 64 outcomes differ between AVX2 and AVX-512), so it is allowed two flips of 8
     slack = 2 if entry["controller"] == "torque" else 1
-    assert sum(a == b for a, b in zip(got, entry["first_episodes"])) >= n - slack, (got, entry["first_episodes"])
+    if same_arithmetic(entry, run["physics"]):
+        assert sum(a == b for a, b in zip(got, entry["first_episodes"])) >= n - slack, (got, entry["first_episodes"])
+    else:  # shipped before a round-off change of the kernel (fused.build.ARITHMETIC): the statistics only
+        assert within_noise(sum(got), sum(entry["first_episodes"]), n), (got, entry["first_episodes"])
     assert m["episodes"] == n
 
 

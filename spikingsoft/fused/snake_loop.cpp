@@ -8,8 +8,8 @@
 //   spikingsoft/controllers/dts.py + dts_neuron.py, torque.py, cpg.py
 // The torch code is the readable reference; the tests check that this kernel gives its states to round-off
 // (and PyElastica's). What differs: one call runs many substeps, each group of SIMD-width rods keeps its state in
-// a small local buffer (L1-resident) for all of them, and transcendental functions are ATen's Sleef-vectorised
-// ones. The plane is the x-y plane with normal +z and no static friction (what SnakeConfig builds); anything
+// a small local buffer (L1-resident) for all of them, transcendental functions are ATen's Sleef-vectorised
+// ones, and the rotational damping factor b^e (damping.py) is exp(e log b), a few ulp from pow. The plane is the x-y plane with normal +z and no static friction (what SnakeConfig builds); anything
 // else runs on the torch path.
 //
 // Layout (batch last, as in torch): a field of 3-vectors over K nodes/elements is (3, K, B), directors are
@@ -18,6 +18,7 @@
 #include <ATen/cpu/vec/vec.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -65,6 +66,7 @@ struct Loop {
   const int64_t N, m, B;
   // packed rod parameters (each a plain array over nodes/elements, broadcast over rods)
   const T *mass, *volume, *l0, *rvl, *inertia, *inv_inertia, *shear, *bend, *damp_w, *grav;
+  std::vector<T> log_damp_w;  // log of damp_w, (3, N)
 
   // per-group state, two copies (current and next): x, v (3, N+1), Q (3, 3, N), w (3, N)
   std::vector<V> mem;
@@ -86,6 +88,8 @@ struct Loop {
     bend = r; r += 3 * (N - 1);
     damp_w = r; r += 3 * N;
     grav = r;
+    log_damp_w.resize(3 * N);  // b^e below as exp(e log b): one exp instead of a pow, a third of the substep's time
+    for (int64_t i = 0; i < 3 * N; ++i) log_damp_w[i] = std::log(damp_w[i]);
     const int64_t nx = 3 * (N + 1), nQ = 9 * N, nw = 3 * N;
     const int64_t sizes[] = {nx, nx, nQ, nw, nx, nx, nQ, nw, 4 * m, 4 * m, 2 * m, m,
                              N, 3 * N, N, N, N, 3 * N, 3 * N, 3 * N, 3 * N, N + 1, N, nx, nw, nx, nw, m, 3 * N};
@@ -355,7 +359,7 @@ struct Loop {
       for (int64_t k = 0; k < N; ++k) {
         const int64_t i = I3(c, k, N);
         V alpha = (V(inv_inertia[c * N + k]) * (tint[i] + text[i])) * dil[k];
-        w1[i] = (w[i] + dtv * alpha) * V(damp_w[c * N + k]).pow(dil[k]);
+        w1[i] = (w[i] + dtv * alpha) * (V(log_damp_w[c * N + k]) * dil[k]).exp();
       }
     for (int64_t i = 0; i < 3 * K; ++i) x1[i] = x1[i] + hv * v1[i];
     rotate(Q1, w1, half);
