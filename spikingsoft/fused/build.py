@@ -21,11 +21,11 @@ from pathlib import Path
 SOURCE = Path(__file__).with_name("snake_loop.cpp")
 ARITHMETIC = 2
 """The version of the kernel's arithmetic, raised whenever a change to `snake_loop.cpp` moves its results at
-round-off: 1 up to 2026-12-18 (ω's damping factor as pow(b, e)), 2 since (as exp(e log b): 1.37x the env steps
-per second at 64 snakes). The rod is chaotic: a one-ulp change turns a third of the evaluation episodes of a spiking policy into
-others, with success rates over 1000 targets the same to within their noise. Evaluations record this version
-(`TargetReaching.physics`), so a committed evaluation is replayed episode for episode only under the arithmetic
-that made it (tests/test_results.py)."""
+round-off: 1 up to 2026-12-18 (ω's damping factor as pow(b, e)), 2 since (as exp(e log b): 1.35-1.39x the env
+steps per second at 64 snakes). The rod is chaotic: a one-ulp change turns a third of a spiking policy's
+evaluation episodes into others, with success rates over 1000 targets the same to within their noise
+(results/round_off/). Evaluations record this version (`TargetReaching.physics`), so a committed evaluation is
+replayed episode for episode only under the arithmetic that made it (tests/test_results.py)."""
 
 _ISA_FLAGS = {
     "AVX512": ["-mavx512f", "-mavx512dq", "-mavx512vl", "-mavx512bw", "-mfma", "-DCPU_CAPABILITY_AVX512"],

@@ -9,8 +9,9 @@
 // The torch code is the readable reference; the tests check that this kernel gives its states to round-off
 // (and PyElastica's). What differs: one call runs many substeps, each group of SIMD-width rods keeps its state in
 // a small local buffer (L1-resident) for all of them, transcendental functions are ATen's Sleef-vectorised
-// ones, and the rotational damping factor b^e (damping.py) is exp(e log b), a few ulp from pow. The plane is the x-y plane with normal +z and no static friction (what SnakeConfig builds); anything
-// else runs on the torch path.
+// ones, and the rotational damping factor b^e (damping.py) is exp(e log b), a few ulp from pow (fused/build.py
+// ARITHMETIC). The plane is the x-y plane with normal +z and no static friction (what SnakeConfig builds);
+// anything else runs on the torch path.
 //
 // Layout (batch last, as in torch): a field of 3-vectors over K nodes/elements is (3, K, B), directors are
 // (3, 3, N, B), controller fields (m, B). Rods [b_lo, b_hi) are advanced; the arrays are updated in place.
