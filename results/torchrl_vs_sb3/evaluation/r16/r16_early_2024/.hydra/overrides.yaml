@@ -1,0 +1,3 @@
+- checkpoint=[outputs/r16_dts_3x3_seed0/snapshots/checkpoint_1007616.pt,outputs/r16_dts_3x3_seed0/snapshots/checkpoint_3006464.pt,outputs/r16_dts_3x3_seed1/snapshots/checkpoint_1007616.pt,outputs/r16_dts_3x3_seed1/snapshots/checkpoint_3006464.pt]
+- episodes=1000
+- threads=1

@@ -1,0 +1,4 @@
+- checkpoint=[outputs/r16_dts_3x3_seed0/snapshots/checkpoint_1007616.pt,outputs/r16_dts_3x3_seed0/snapshots/checkpoint_3006464.pt,outputs/r16_dts_3x3_seed1/snapshots/checkpoint_1007616.pt,outputs/r16_dts_3x3_seed1/snapshots/checkpoint_3006464.pt]
+- episodes=300
+- eval_seed=7
+- threads=1

@@ -1,0 +1,5 @@
+- checkpoint=[results/table1/runs/dts_3x3_seed0/checkpoint.pt,results/table1/runs/dts_3x3_seed1/checkpoint.pt,results/table1/runs/dts_3x3_seed2/checkpoint.pt,results/torchrl_vs_sb3/runs/trl_dts_3x3_seed0/checkpoint.pt,results/torchrl_vs_sb3/runs/trl_dts_3x3_seed1/checkpoint.pt,results/torchrl_vs_sb3/runs/trl_dts_3x3_seed2/checkpoint.pt]
+- policy=sampled
+- episodes=1000
+- eval_seed=7
+- threads=1

@@ -1,0 +1,4 @@
+- checkpoint=[results/torchrl_vs_sb3/in_progress/trl_dts_3x3_seed3/snapshots/checkpoint_3006464.pt,results/torchrl_vs_sb3/runs/trl_dts_3x3_seed0/snapshots/checkpoint_3006464.pt,results/torchrl_vs_sb3/runs/trl_dts_3x3_seed1/snapshots/checkpoint_3006464.pt,results/torchrl_vs_sb3/runs/trl_dts_3x3_seed2/snapshots/checkpoint_3006464.pt]
+- episodes=1000
+- eval_seed=7
+- threads=1

@@ -1,0 +1,3 @@
+- checkpoint=[results/torchrl_vs_sb3/runs/trl_dts_3x3_seed0/checkpoint.pt,results/torchrl_vs_sb3/runs/trl_dts_3x3_seed1/checkpoint.pt,results/torchrl_vs_sb3/runs/trl_dts_3x3_seed2/checkpoint.pt]
+- episodes=1000
+- threads=1
