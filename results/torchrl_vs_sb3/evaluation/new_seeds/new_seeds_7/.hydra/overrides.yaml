@@ -1,0 +1,4 @@
+- checkpoint=[outputs/sb3_dts_3x3_seed3/snapshots/checkpoint_1007616.pt,outputs/sb3_dts_3x3_seed3/snapshots/checkpoint_3006464.pt,outputs/trl_dts_3x3_seed4/snapshots/checkpoint_1007616.pt,outputs/trl_dts_3x3_seed4/snapshots/checkpoint_3006464.pt]
+- episodes=1000
+- eval_seed=7
+- threads=1
