@@ -135,9 +135,6 @@ def add(name: str, run: str | Path, evaluation: str | Path, command: str) -> dic
     """
     import json
     import shutil
-    import subprocess
-    import sys
-    import tempfile
 
     src = ckpt_io.resolve(run)
     ck = ckpt_io.load(src)
@@ -145,13 +142,7 @@ def add(name: str, run: str | Path, evaluation: str | Path, command: str) -> dic
     dst = PRETRAINED / name / ckpt_io.FILENAME
     dst.parent.mkdir(parents=True, exist_ok=True)
     shutil.copy(src, dst)
-    with tempfile.TemporaryDirectory() as d:
-        root = PRETRAINED.parent
-        subprocess.run([sys.executable, str(root / "evaluate.py"), f"checkpoint={dst}", f"episodes={CHECK_EPISODES}",
-                        f"batch={CHECK_EPISODES}", "eval_seed=2024", "threads=1", f"hydra.run.dir={d}"],
-                       check=True, cwd=root, capture_output=True)
-        check = json.loads((Path(d) / "metrics.json").read_text())["runs"][0]
-        rows = (Path(d) / f"episodes_{check['label']}.csv").read_text().splitlines()[1:]
+    check = _check(dst)
     index = json.loads(INDEX_JSON.read_text()) if INDEX_JSON.exists() else {}
     ident = ck["identity"]
     index[name] = {
@@ -159,11 +150,37 @@ def add(name: str, run: str | Path, evaluation: str | Path, command: str) -> dic
         "length": float(ck["config"]["snake"]["length"]),
         "frames": int(ck["frames"]), "episodes": int(m["episodes"]), "eval_seed": 2024,
         "success": m["success_rate"], "game_time": m["game_time_mean"], "total_reward": m["total_reward_mean"],
-        "silence": m["silence_rate"], "command": command, "label": check["label"],
-        "trainer": _trainer(ck),
-        "first_episodes": [int(r.split(",")[3]) for r in rows],
-        "physics": check["physics"],  # the arithmetic those episodes were played with (TargetReaching.physics)
+        "silence": m["silence_rate"], "command": command, "trainer": _trainer(ck), **check,
     }
+    write_index(index)
+    return index[name]
+
+
+def _check(checkpoint: Path) -> dict:
+    """The small check the tests repeat: the outcomes of CHECK_EPISODES episodes of eval_seed 2024, with the
+    run's label and the arithmetic they were played with (TargetReaching.physics)."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        root = Path(__file__).resolve().parent.parent  # where evaluate.py is
+        subprocess.run([sys.executable, str(root / "evaluate.py"), f"checkpoint={checkpoint}",
+                        f"episodes={CHECK_EPISODES}", f"batch={CHECK_EPISODES}", "eval_seed=2024", "threads=1",
+                        f"hydra.run.dir={d}"], check=True, cwd=root, capture_output=True)
+        run = json.loads((Path(d) / "metrics.json").read_text())["runs"][0]
+        rows = (Path(d) / f"episodes_{run['label']}.csv").read_text().splitlines()[1:]
+    return {"label": run["label"], "first_episodes": [int(r.split(",")[3]) for r in rows], "physics": run["physics"]}
+
+
+def recheck(name: str) -> dict:
+    """Play a shipped policy's check again under today's kernel arithmetic and store its outcomes (after a change of
+    `fused.build.ARITHMETIC`; the index's 1000-target figures stay those of its evaluation)."""
+    import json
+
+    index = json.loads(INDEX_JSON.read_text())
+    index[name].update(_check(PRETRAINED / name / ckpt_io.FILENAME))
     write_index(index)
     return index[name]
 

@@ -13,6 +13,7 @@ def same_arithmetic(entry: dict, physics: str) -> bool:
 def within_noise(got: int, want: int, n: int) -> bool:
     """Two success counts of n episodes played with different round-off: on the chaotic rod the episodes are all but
     independent draws (measured at arithmetic 2 against 1: 39-53 of 64 dts outcomes agree), so the counts may
-    differ by the binomial noise of both, here 4 standard deviations."""
-    p = min(max(want / n, 1 / n), 1 - 1 / n)
-    return abs(got - want) <= 4 * (2 * n * p * (1 - p)) ** 0.5 + 1
+    differ by the binomial noise of both, here 3.5 standard deviations at their pooled rate (the largest difference
+    measured, 37 against 50 of 64, is 2.5)."""
+    p = min(max((got + want) / (2 * n), 1 / n), 1 - 1 / n)
+    return abs(got - want) <= 3.5 * (2 * n * p * (1 - p)) ** 0.5 + 1

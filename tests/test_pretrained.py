@@ -103,6 +103,28 @@ def test_shipped_policy_evaluates_like_its_index_says(name, tmp_path):
     assert m["episodes"] == n
 
 
+def test_recheck_replays_the_check_and_records_its_arithmetic(tmp_path, monkeypatch):
+    """After a change of the kernel's arithmetic, `recheck` plays a shipped policy's 8 episodes again and stores
+    their outcomes with the arithmetic that played them; the 1000-target figures stay."""
+    import shutil
+
+    import spikingsoft.pretrained as pt
+    from spikingsoft.fused.build import ARITHMETIC
+
+    entry = {**json.loads(INDEX.read_text())["dts_3x3"], "first_episodes": [0] * 8}
+    entry.pop("physics", None)
+    shutil.copytree(PRETRAINED / "dts_3x3", tmp_path / "dts_3x3")
+    for name, value in (("PRETRAINED", tmp_path), ("INDEX_JSON", tmp_path / "index.json"),
+                        ("INDEX_MD", tmp_path / "INDEX.md")):
+        monkeypatch.setattr(pt, name, value)
+    pt.write_index({"dts_3x3": entry})
+    got = pt.recheck("dts_3x3")
+    saved = json.loads((tmp_path / "index.json").read_text())["dts_3x3"]
+    assert saved == got and saved["physics"] == f"fused-{ARITHMETIC}" and saved["success"] == entry["success"]
+    assert saved["first_episodes"] == json.loads(INDEX.read_text())["dts_3x3"]["first_episodes"]  # as shipped
+    assert "| `dts_3x3` |" in (tmp_path / "INDEX.md").read_text()
+
+
 def test_shipping_with_a_many_run_evaluation_is_one_sentence(tmp_path):
     ev = tmp_path / "metrics.json"
     ev.write_text(json.dumps({"runs": [{"metrics": {}}, {"metrics": {}}]}))

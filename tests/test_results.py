@@ -24,8 +24,11 @@ EPISODES, EVAL_SEED, LIMIT = 64, 2024, 50.0  # the protocol's targets and time l
 # CPU (an AMD EPYC, 2026-12-17, commit 2af32ef), the 26 committed runs' first 64 episodes kept 61-64 of 64 outcomes
 # with game times within 0.5 s for dts and cpg (whose spikes and oscillators absorb round-off), but only 50-58
 # outcomes for vanilla torque, with game times seconds apart and success rates 0-6 points off. So torque runs are
-# held to the statistics.
+# held to the statistics. All of this under the kernel arithmetic that played the committed episodes; under another
+# (fused.build.ARITHMETIC), every run is held to its success count (replay.within_noise).
 RUNS = sorted(p.parent for p in ROOT.glob("results/table*/**/runs/*/checkpoint.pt"))
+
+
 def committed_episodes(run: Path) -> tuple[dict, list[dict]]:
     """The run's metrics.json entry and the rows of its episodes CSV in the table's evaluation/ folder."""
     entry = json.loads((run / "metrics.json").read_text())
@@ -38,7 +41,8 @@ def test_success_counts_within_noise_tell_round_off_from_a_broken_replay():
     """The bound for replays under other arithmetic: the largest difference measured between arithmetic 1 and 2
     (dts 1x3: 37 against 50 successes of 64) passes; a policy that no longer reaches its targets does not."""
     assert within_noise(37, 50, 64) and within_noise(50, 37, 64) and within_noise(1, 2, 64)
-    assert not within_noise(0, 50, 64) and not within_noise(20, 50, 64) and not within_noise(60, 30, 64)
+    assert not within_noise(0, 50, 64) and not within_noise(50, 0, 64) and not within_noise(20, 50, 64)
+    assert not within_noise(60, 30, 64) and not within_noise(30, 60, 64)
 
 
 def test_the_tables_have_runs():
