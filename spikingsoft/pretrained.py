@@ -20,7 +20,9 @@ import torch
 from .errors import ConfigError
 from .training import checkpoint as ckpt_io
 
-PRETRAINED = Path(__file__).resolve().parent.parent / "pretrained"
+REPOSITORY = Path(__file__).resolve().parent.parent
+"""The repository's root, where evaluate.py is."""
+PRETRAINED = REPOSITORY / "pretrained"
 """The shipped policies' folder (in the repository, beside `spikingsoft/`)."""
 
 
@@ -165,10 +167,9 @@ def _check(checkpoint: Path) -> dict:
     import tempfile
 
     with tempfile.TemporaryDirectory() as d:
-        root = Path(__file__).resolve().parent.parent  # where evaluate.py is
-        subprocess.run([sys.executable, str(root / "evaluate.py"), f"checkpoint={checkpoint}",
+        subprocess.run([sys.executable, str(REPOSITORY / "evaluate.py"), f"checkpoint={checkpoint}",
                         f"episodes={CHECK_EPISODES}", f"batch={CHECK_EPISODES}", "eval_seed=2024", "threads=1",
-                        f"hydra.run.dir={d}"], check=True, cwd=root, capture_output=True)
+                        f"hydra.run.dir={d}"], check=True, cwd=REPOSITORY, capture_output=True)
         run = json.loads((Path(d) / "metrics.json").read_text())["runs"][0]
         rows = (Path(d) / f"episodes_{run['label']}.csv").read_text().splitlines()[1:]
     return {"label": run["label"], "first_episodes": [int(r.split(",")[3]) for r in rows], "physics": run["physics"]}
