@@ -4,6 +4,7 @@ composed default config, and checkpoints of the earlier recipe still resuming.""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 
@@ -294,3 +295,108 @@ def test_compiled_gradient_step_is_the_eager_step_and_its_state_is_adams(tmp_pat
     eager.sgd_step(*batches[0])
     assert float(again.optim.state_dict()["state"][0]["step"]) == len(batches) + 1
     torch.testing.assert_close(again.flat.detach(), eager.flat.detach(), rtol=1e-5, atol=1e-6)
+
+
+def test_one_update_is_stable_baselines3s_ppo_update_on_the_same_rollout(tmp_path):
+    """The default trainer's update (its reward scale, GAE over time-outs and touches, ClipPPOLoss, clip, Adam) gives
+    the weights Stable-Baselines3's own `PPO.train` gives from the same rollout, the same initial weights and the
+    same minibatch order, to float32 round-off (1e-6 against moves of ~1e-2): the two recipes differ only in how
+    they collect (rollout shape, when the normalisers' statistics update), not in what PPO computes."""
+    gym = pytest.importorskip("gymnasium")
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from torchrl.collectors import Collector
+
+    E, T = 4, 12
+    cfg = tiny_cfg(seed=5, total=10 * E * T)
+    cfg["ppo"].update(steps_per_env=T, epochs=3, minibatch_size=8, compile=False)  # episodes of 8 steps: time-outs
+    t = Trainer(cfg, tmp_path)
+    collector = Collector(t.env, t.policy, frames_per_batch=E * T, total_frames=E * T,
+                          auto_register_policy_transforms=False)
+    data = next(iter(collector))
+    nxt = data["next"]
+    term = nxt["terminated"].clone()
+    term[1, 3] = term[2, 9] = True  # two touches: ends without bootstrap, beside the time-outs' bootstrapped ends
+    nxt["terminated"], nxt["done"] = term, nxt["done"] | term
+    data["next"] = nxt
+    assert int(nxt["truncated"].sum()) >= 4 and bool((nxt["truncated"] & nxt["terminated"]).sum() == 0)
+    t.norm.update(data["observation"] * 1.5 + 0.3)  # statistics unlike the rollout's: ratios start away from 1
+    norm = copy.deepcopy(t.norm)
+    init = {k: copy.deepcopy(m.state_dict()) for k, m in (("actor", t.actor), ("critic", t.critic))}
+    orders, scaled = [], {}
+    randperm, gae = torch.randperm, t.gae.forward
+
+    def recorded_randperm(*a, **k):
+        orders.append(randperm(*a, **k))
+        return orders[-1]
+
+    def recorded_gae(td, *a, **k):
+        scaled["reward"] = td["next", "reward"].squeeze(-1).clone()
+        return gae(td, *a, **k)
+
+    torch.randperm, t.gae.forward = recorded_randperm, recorded_gae
+    try:
+        t._update(data)
+    finally:
+        torch.randperm = randperm
+    lr = t.optim.param_groups[0]["lr"]
+
+    lo, hi = t.task.controller.action_bounds
+    D, A = t.task.obs_dim, t.task.action_dim
+
+    class Spaces(gym.Env):
+        observation_space = gym.spaces.Box(-np.inf, np.inf, (D,), np.float32)
+        action_space = gym.spaces.Box(lo, hi, (A,), np.float32)
+
+    p = t.ppo
+    sb3 = PPO("MlpPolicy", DummyVecEnv([Spaces] * E), learning_rate=lr, n_steps=T, batch_size=p.minibatch_size,
+              n_epochs=p.epochs, gamma=p.gamma, gae_lambda=p.lmbda, clip_range=p.clip_epsilon, ent_coef=0.0,
+              vf_coef=p.critic_coeff, max_grad_norm=p.max_grad_norm, device="cpu", seed=0,
+              policy_kwargs={"net_arch": {"pi": [64, 64], "vf": [64, 64]}, "activation_fn": torch.nn.Tanh})
+    sb3.set_logger(configure(None, []))
+    pol = sb3.policy
+    linears = lambda m: [x for x in m.modules() if isinstance(x, torch.nn.Linear)]
+    theirs = linears(pol.mlp_extractor.policy_net) + [pol.action_net] + linears(pol.mlp_extractor.value_net) \
+        + [pol.value_net]
+    start_actor, start_critic = copy.deepcopy(t.actor), copy.deepcopy(t.critic)
+    start_actor.load_state_dict(init["actor"])
+    start_critic.load_state_dict(init["critic"])
+    with torch.no_grad():
+        for a, b in zip(linears(start_actor) + linears(start_critic), theirs):
+            b.weight.copy_(a.weight)
+            b.bias.copy_(a.bias)
+        pol.log_std.copy_(next(v for k, v in init["actor"].items() if k.endswith("state_independent_scale")))
+
+    # SB3's rollout buffer from the same steps: VecNormalize's observations, a time-out's reward + γ V(last obs)
+    obs, last = norm(data["observation"]).detach(), norm(nxt["observation"]).detach()
+    with torch.no_grad():
+        value = lambda o: pol.predict_values(o.reshape(-1, D)).reshape(o.shape[:-1])
+        v, v_last = value(obs), value(last)
+    done = nxt["done"].squeeze(-1)
+    timeout = nxt["truncated"].squeeze(-1)
+    rb, start = sb3.rollout_buffer, np.zeros(E, np.float32)
+    rb.reset()
+    for s in range(T):
+        r = scaled["reward"][:, s] + p.gamma * v_last[:, s] * timeout[:, s]
+        rb.add(obs[:, s].numpy(), data["action"][:, s].numpy(), r.numpy(), start, v[:, s],
+               data["action_log_prob"][:, s])
+        start = done[:, s].numpy().astype(np.float32)
+    rb.compute_returns_and_advantage(v_last[:, -1], done[:, -1].numpy())
+    queue = [o.numpy() for o in orders]
+    draw = np.random.permutation
+    np.random.permutation = lambda n: queue.pop(0)  # RolloutBuffer.get's one draw per epoch
+    try:
+        sb3.train()
+    finally:
+        np.random.permutation = draw
+    assert len(orders) == p.epochs and not queue
+    moved = max(float((a.weight - b.weight).detach().abs().max())
+                for a, b in zip(linears(t.actor) + linears(t.critic), linears(start_actor) + linears(start_critic)))
+    gap = max(float((a.weight - b.weight).detach().abs().max())
+              for a, b in zip(linears(t.actor) + linears(t.critic), theirs))
+    assert moved > 1e-3 and gap < 1e-6, (moved, gap)
+    ours_std = next(v for k, v in t.actor.state_dict().items() if k.endswith("state_independent_scale"))
+    torch.testing.assert_close(ours_std, pol.log_std.detach(), rtol=0, atol=1e-6)

@@ -1,0 +1,4 @@
+- checkpoint=[results/torchrl_vs_sb3/runs/trl_dts_3x3_seed0/snapshots/checkpoint_3006464.pt,results/torchrl_vs_sb3/runs/trl_dts_3x3_seed1/snapshots/checkpoint_3006464.pt,results/torchrl_vs_sb3/runs/trl_dts_3x3_seed2/snapshots/checkpoint_3006464.pt,results/torchrl_vs_sb3/in_progress/trl_dts_3x3_seed3/snapshots/checkpoint_3006464.pt,results/torchrl_vs_sb3/in_progress/trl_dts_3x3_seed4/snapshots/checkpoint_3006464.pt,results/torchrl_vs_sb3/in_progress/sb3_dts_3x3_seed3/snapshots/checkpoint_3006464.pt]
+- policy=sampled
+- episodes=1000
+- threads=1
