@@ -258,9 +258,10 @@ def test_training_runs_physics_on_the_runs_threads_and_torch_ops_on_update_threa
 
 
 def test_compiled_gradient_step_is_the_eager_step_and_its_state_is_adams(tmp_path):
-    """`ppo.compile` runs loss, gradient, clip and Adam as one compiled graph (sgd_step.CompiledStep). From the same
-    networks, observation statistics and minibatches it gives the parameters, Adam state and logged losses of
-    backward + clip_grad_norm_ + torch.optim.Adam, and a checkpoint of it resumes as any Adam state does."""
+    """`ppo.compile` runs loss, gradient, clip and Adam of two consecutive minibatches as one compiled graph
+    (sgd_step.CompiledStep). From the same networks, observation statistics and minibatches it gives the parameters,
+    Adam state and logged losses of backward + clip_grad_norm_ + torch.optim.Adam one minibatch at a time, and a
+    checkpoint of it resumes as any Adam state does (and steps on, here one minibatch per call)."""
     g = torch.Generator().manual_seed(3)
     stats = torch.randn(200, 23, generator=g) * 3 + 1
     batches = [(torch.randn(16, 23, generator=g) * 3 + 1, torch.randn(16, 6, generator=g),
@@ -272,8 +273,12 @@ def test_compiled_gradient_step_is_the_eager_step_and_its_state_is_adams(tmp_pat
         cfg["ppo"] = {**cfg["ppo"], "compile": compiled, "max_grad_norm": 0.5, "lr": 1e-2}
         t = Trainer(cfg, tmp_path / str(compiled))
         t.norm.update(stats)
-        parts = [t.sgd_step(*mb) for mb in batches]
-        runs[compiled] = (t, torch.stack(parts))
+        if compiled:  # two minibatches per compiled call, as the trainer calls it
+            parts = [t.sgd_step.steps(*(torch.stack(c) for c in zip(*batches[i:i + 2]))) for i in range(0, 6, 2)]
+            parts = torch.cat(parts)
+        else:
+            parts = torch.stack([t.sgd_step(*mb) for mb in batches])
+        runs[compiled] = (t, parts)
     (eager, eager_parts), (comp, comp_parts) = runs[False], runs[True]
     assert not torch.equal(eager.flat, Trainer(tiny_cfg(), tmp_path / "fresh").flat)  # the steps moved it
     torch.testing.assert_close(comp.flat.detach(), eager.flat.detach(), rtol=1e-5, atol=1e-6)

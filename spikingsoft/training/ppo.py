@@ -8,9 +8,9 @@ end. Resuming restores networks, optimiser, normalisers, RNG states and counters
 The default recipe (conf/ppo/torchrl.yaml) is PPO as Stable-Baselines3 runs it, in TorchRL: a state-independent
 Gaussian with orthogonal initialisation, observations by running mean/std clipped at 10, rewards by the running std
 of the discounted return, MSE value loss, Adam eps 1e-5, no entropy bonus, lr 3e-4 annealed linearly to 0, 50 s
-episodes, 8192 frames per update in minibatches of 64 for 10 epochs. `ppo.compile` compiles each gradient step
-(loss, gradient, clip and Adam: `sgd_step.CompiledStep`) into one graph: a step of the 2x64 networks then costs
-about a fifth of the eager one.
+episodes, 8192 frames per update in minibatches of 64 for 10 epochs. `ppo.compile` compiles the gradient steps
+(loss, gradient, clip and Adam: `sgd_step.CompiledStep`), two consecutive minibatches per compiled call (timings in
+sgd_step's docstring).
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from . import checkpoint as ckpt_io
 from .networks import DISTRIBUTIONS, INITS, OBS_NORMS, make_actor_critic
 from .flat_params import flatten_parameters
 from .reward_norm import ReturnNorm
-from .sgd_step import CompiledStep, EagerStep, MinibatchLoss
+from .sgd_step import STEPS_PER_CALL, CompiledStep, EagerStep, MinibatchLoss
 from .step_norm import NORM_KEY, StepObsNorm, prenormalised
 
 log = logging.getLogger(__name__)
@@ -112,8 +112,8 @@ class PPOConfig:
     `threads`. Minibatches of 64 and 64 snakes through 2x64 networks are too small to share between threads: on 2
     cores a second one only added synchronisation (collection 2.84 s per 8192 frames against 2.75 s on one)."""
     compile: bool = False
-    """torch.compile each gradient step: loss, gradient, clip and Adam in one graph (`sgd_step.CompiledStep`; about a
-    minute of compiling at the start; conf/ppo/torchrl.yaml sets it)."""
+    """torch.compile the gradient steps: loss, gradient, clip and Adam of two consecutive minibatches in one graph
+    (`sgd_step.CompiledStep`; about 30 s of compiling at the start; conf/ppo/torchrl.yaml sets it)."""
     obs_norm: str = "diag"
     """Observation normaliser (networks.RunningNorm): `diag` or `whiten`. The dataclass default is what
     checkpoints written before this setting existed used; conf/ppo/torchrl.yaml sets the recipe's choice."""
@@ -366,17 +366,21 @@ class Trainer:
             frames = self.frames + data.numel()
             self._set_lr(max(self.ppo.lr_min, self.ppo.lr * (1.0 - frames / self.ppo.total_frames)))
         logged: list[torch.Tensor] = []
+        n_mb = flat.numel() // mb_size
+        per_call = 1 if self.ppo.lr_schedule == "kl" else STEPS_PER_CALL  # kl: the lr adapts after every step
         for _ in range(self.ppo.epochs):  # each epoch: every frame once, in a new random order (the last
             order = torch.randperm(flat.numel(), device=flat.device)  # partial minibatch dropped)
-            shuffled = tuple(c[order] for c in columns)
-            for i in range(flat.numel() // mb_size):
-                parts = self.sgd_step(*(c[i * mb_size:(i + 1) * mb_size] for c in shuffled))
+            shuffled = tuple(c[order[:n_mb * mb_size]] for c in columns)
+            for i in range(0, n_mb, per_call):  # minibatches i .. i+k-1, one after the other, in one call
+                k = min(per_call, n_mb - i)
+                parts = self.sgd_step.steps(*(c[i * mb_size:(i + k) * mb_size].unflatten(0, (k, mb_size))
+                                              for c in shuffled))
                 logged.append(parts)
                 if self.ppo.lr_schedule == "kl":
-                    self._adapt_lr(parts[-1].item())
+                    self._adapt_lr(parts[-1, -1].item())
         if self.ppo.obs_norm_update == "rollout":
             self.norm.update(data["observation"])
-        means = torch.stack(logged).mean(0).tolist()
+        means = torch.cat(logged).mean(0).tolist()
         stats.update(zip(self.logged_keys, means))
         if self.ppo.distribution == "gaussian":
             stats["std"] = self.actor.module[0].module[-1].state_independent_scale.exp().mean().item()

@@ -1,4 +1,4 @@
-"""One PPO gradient step on a minibatch: TorchRL's ClipPPOLoss, its gradient, the global-norm clip and Adam.
+"""PPO gradient steps on minibatches: TorchRL's ClipPPOLoss, its gradient, the global-norm clip and Adam.
 
 Two implementations of the same arithmetic, chosen by `ppo.compile`:
 
@@ -8,11 +8,15 @@ Two implementations of the same arithmetic, chosen by `ppo.compile`:
   over `torch.func.functional_call` of the same ClipPPOLoss module (bit for bit the gradient `backward()` gives),
   then the clip and torch's Adam update written out, in place on the flat parameter and on the optimiser's own
   state tensors (so checkpoints and resumes see a plain `torch.optim.Adam`). With 2x64 networks and minibatches of
-  64 the arithmetic is tiny and a step is all per-call overhead: one compiled graph instead of a compiled forward,
-  an autograd backward and two optimiser calls halves a step on a 2-core CPU (1.9 -> 1.0 ms under load).
+  64 the arithmetic is tiny and a step is all per-call overhead, so one compiled call makes `STEPS_PER_CALL`
+  consecutive steps (one after the other, each on its own minibatch, as separate calls would), and on the CPU
+  inductor writes the graph's wrapper in C++ (`cpp_wrapper`) rather than Python. On a 2-core AMD EPYC: 0.96 ms per
+  step for one step per call with the Python wrapper, 0.66 ms for two with the C++ one (the same minute, paired
+  repetitions; about 30 s of compiling at the start instead of 8 s).
 
-Both take the minibatch as a tuple of tensors in `keys` order (each (batch, ...)) and return the detached vector
-of the loss outputs that `MinibatchLoss` logs.
+Both take minibatches as a tuple of tensors in `keys` order: `step(*tensors)` one minibatch (each (batch, ...)),
+`steps(*tensors)` k consecutive ones (each (k, batch, ...)); they return the detached loss outputs that
+`MinibatchLoss` logs, (n,) for one step and (k, n) for k.
 """
 
 from __future__ import annotations
@@ -21,6 +25,9 @@ import torch
 from tensordict import TensorDict
 from torch import nn
 from torchrl.objectives import ClipPPOLoss
+
+STEPS_PER_CALL = 2
+"""Gradient steps one compiled call makes (CompiledStep)."""
 
 
 class MinibatchLoss(nn.Module):
@@ -69,12 +76,19 @@ class EagerStep:
         self.optim.step()
         return parts
 
+    step = __call__
+
+    def steps(self, *tensors: torch.Tensor) -> torch.Tensor:
+        """len(tensors[0]) consecutive steps, minibatch j from each tensor's [j] -> (k, n) logged outputs."""
+        return torch.stack([self(*(t[j] for t in tensors)) for j in range(tensors[0].shape[0])])
+
 
 class CompiledStep:
-    """The same step as one compiled function (`ppo.compile=true`); see the module docstring.
+    """The same steps as compiled functions (`ppo.compile=true`); see the module docstring.
 
     `flat` must be the flat parameter of which `loss`'s parameters are views (`flat_params.flatten_parameters`):
-    the step writes the new values into it, so the modules see them. Its `.grad` is left untouched."""
+    the steps write the new values into it, so the modules see them. Its `.grad` is left untouched. One compiled
+    function per number of steps per call (`steps`: up to STEPS_PER_CALL; `step`: one), each compiled on first use."""
 
     def __init__(self, loss: MinibatchLoss, flat: nn.Parameter, optim: torch.optim.Adam, max_grad_norm: float,
                  keys: tuple[str, ...]):
@@ -94,8 +108,8 @@ class CompiledStep:
         beta1, beta2 = group["betas"]
         eps, max_norm = float(group["eps"]), float(max_grad_norm)
 
-        def step(theta: torch.Tensor, exp_avg: torch.Tensor, exp_avg_sq: torch.Tensor, step_t: torch.Tensor,
-                 lr: torch.Tensor, *tensors: torch.Tensor) -> torch.Tensor:
+        def one(theta: torch.Tensor, exp_avg: torch.Tensor, exp_avg_sq: torch.Tensor, step_t: torch.Tensor,
+                lr: torch.Tensor, tensors: tuple[torch.Tensor, ...]) -> torch.Tensor:
             grad, parts = torch.func.grad(self._loss, has_aux=True)(theta, *tensors)
             # torch.nn.utils.clip_grad_norm_
             grad = grad * torch.clamp(max_norm / (torch.linalg.vector_norm(grad) + 1e-6), max=1.0)
@@ -109,14 +123,37 @@ class CompiledStep:
             theta.sub_(lr / bias1 * exp_avg / denom)
             return parts
 
-        self._step = torch.compile(step)
+        def several(theta, exp_avg, exp_avg_sq, step_t, lr, *tensors):
+            return torch.stack([one(theta, exp_avg, exp_avg_sq, step_t, lr, tuple(t[j] for t in tensors))
+                                for j in range(tensors[0].shape[0])])
+
+        options = {"cpp_wrapper": True} if flat.device.type == "cpu" else None
+        self._compiled = {}  # steps per call -> compiled function (k = 0: one step on unstacked tensors)
+        self._make = lambda k: torch.compile(
+            (lambda theta, ea, eas, st, lr, *ts: one(theta, ea, eas, st, lr, ts)) if k == 0 else several,
+            options=options)
 
     def _loss(self, theta: torch.Tensor, *tensors: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         params = {name: theta[o:o + shape.numel()].view(shape) for name, o, shape in self._views}
         return torch.func.functional_call(self.loss, params, (_minibatch(self.keys, tensors),))
 
-    def __call__(self, *tensors: torch.Tensor) -> torch.Tensor:
+    def _run(self, k: int, tensors: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        fn = self._compiled.get(k)
+        if fn is None:
+            fn = self._compiled[k] = self._make(k)
         state = _adam_state(self.optim, self.flat)  # looked up each call: a resume replaces the state tensors
         self._lr.fill_(self.optim.param_groups[0]["lr"])
-        return self._step(self.flat.detach(), state["exp_avg"], state["exp_avg_sq"], state["step"], self._lr,
-                          *tensors)
+        return fn(self.flat.detach(), state["exp_avg"], state["exp_avg_sq"], state["step"], self._lr, *tensors)
+
+    def __call__(self, *tensors: torch.Tensor) -> torch.Tensor:
+        """One step on one minibatch (each tensor (batch, ...)) -> (n,) logged outputs."""
+        return self._run(0, tensors)
+
+    step = __call__
+
+    def steps(self, *tensors: torch.Tensor) -> torch.Tensor:
+        """k <= STEPS_PER_CALL consecutive steps in one call, minibatch j from each tensor's [j] -> (k, n)."""
+        k = tensors[0].shape[0]
+        if not 1 <= k <= STEPS_PER_CALL:
+            raise ValueError(f"CompiledStep.steps takes 1 to {STEPS_PER_CALL} minibatches per call, not {k}")
+        return self._run(k, tensors)
