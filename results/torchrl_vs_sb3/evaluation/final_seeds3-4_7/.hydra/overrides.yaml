@@ -1,0 +1,4 @@
+- checkpoint=[results/torchrl_vs_sb3/runs/trl_dts_3x3_seed3,results/torchrl_vs_sb3/runs/trl_dts_3x3_seed4]
+- episodes=1000
+- eval_seed=7
+- threads=1

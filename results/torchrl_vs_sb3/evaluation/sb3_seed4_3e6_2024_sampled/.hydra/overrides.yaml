@@ -1,0 +1,4 @@
+- checkpoint=[results/torchrl_vs_sb3/in_progress/sb3_dts_3x3_seed4/snapshots/checkpoint_3006464.pt]
+- policy=sampled
+- episodes=1000
+- threads=1

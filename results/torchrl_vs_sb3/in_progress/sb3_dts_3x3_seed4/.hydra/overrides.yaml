@@ -1,0 +1,4 @@
+- ppo=sb3
+- seed=4
+- threads=1
+- ppo.snapshots=[1000000,3000000,5000000,7000000]
