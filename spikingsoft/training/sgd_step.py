@@ -14,9 +14,9 @@ Two implementations of the same arithmetic, chosen by `ppo.compile`:
   step for one step per call with the Python wrapper, 0.66 ms for two with the C++ one (the same minute, paired
   repetitions; about 30 s of compiling at the start instead of 8 s).
 
-Both take minibatches as a tuple of tensors in `keys` order: `step(*tensors)` one minibatch (each (batch, ...)),
-`steps(*tensors)` k consecutive ones (each (k, batch, ...)); they return the detached loss outputs that
-`MinibatchLoss` logs, (n,) for one step and (k, n) for k.
+Both take minibatches as a tuple of tensors in `keys` order: called, one minibatch (each (batch, ...)); `steps`,
+k consecutive ones (each (k, batch, ...)). They return the detached loss outputs that `MinibatchLoss` logs, (n,)
+for one step and (k, n) for k.
 """
 
 from __future__ import annotations
@@ -76,8 +76,6 @@ class EagerStep:
         self.optim.step()
         return parts
 
-    step = __call__
-
     def steps(self, *tensors: torch.Tensor) -> torch.Tensor:
         """len(tensors[0]) consecutive steps, minibatch j from each tensor's [j] -> (k, n) logged outputs."""
         return torch.stack([self(*(t[j] for t in tensors)) for j in range(tensors[0].shape[0])])
@@ -88,7 +86,7 @@ class CompiledStep:
 
     `flat` must be the flat parameter of which `loss`'s parameters are views (`flat_params.flatten_parameters`):
     the steps write the new values into it, so the modules see them. Its `.grad` is left untouched. One compiled
-    function per number of steps per call (`steps`: up to STEPS_PER_CALL; `step`: one), each compiled on first use."""
+    function per number of steps per call (`steps`: up to STEPS_PER_CALL; a call: one), each compiled on first use."""
 
     def __init__(self, loss: MinibatchLoss, flat: nn.Parameter, optim: torch.optim.Adam, max_grad_norm: float,
                  keys: tuple[str, ...]):
@@ -148,8 +146,6 @@ class CompiledStep:
     def __call__(self, *tensors: torch.Tensor) -> torch.Tensor:
         """One step on one minibatch (each tensor (batch, ...)) -> (n,) logged outputs."""
         return self._run(0, tensors)
-
-    step = __call__
 
     def steps(self, *tensors: torch.Tensor) -> torch.Tensor:
         """k <= STEPS_PER_CALL consecutive steps in one call, minibatch j from each tensor's [j] -> (k, n)."""
