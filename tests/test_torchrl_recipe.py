@@ -48,6 +48,31 @@ def test_return_norm_matches_sb3_vecnormalize_statistics():
     assert ours[1, 7] == ours.min() and bool((ours.abs() <= 10).all())  # the destruction weighs most, within ±clip
 
 
+def test_per_step_return_norm_scales_each_step_as_sb3_vecnormalize():
+    """`ppo.reward_norm_update=step`: step t's rewards are divided by the std of every return up to step t, as
+    VecNormalize's step_wait does; the statistics after the rollout are those of the whole-rollout update."""
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+    g = torch.Generator().manual_seed(4)
+    B, T, gamma = 6, 30, 0.99
+    reward = -torch.rand(B, T, generator=g, dtype=torch.float64) * 3
+    reward[2, 11] = -5000.0
+    done = torch.rand(B, T, generator=g) < 0.1
+    per_step, whole = ReturnNorm(B, gamma), ReturnNorm(B, gamma)
+    ours = per_step(reward, done, per_step=True)
+    rms, ret, expected = RunningMeanStd(shape=()), np.zeros(B), np.empty((B, T))
+    for t in range(T):  # VecNormalize.step_wait: returns, ret_rms.update, normalize_reward, returns[dones] = 0
+        ret = ret * gamma + reward[:, t].numpy()
+        rms.update(ret)
+        expected[:, t] = np.clip(reward[:, t].numpy() / np.sqrt(rms.var + 1e-8), -10, 10)
+        ret[done[:, t].numpy()] = 0.0
+    np.testing.assert_allclose(ours.numpy(), expected, rtol=1e-10)
+    once = whole(reward, done)
+    assert not torch.allclose(ours[:, :5], once[:, :5], rtol=1e-3)  # early steps: another scale
+    for k in ("mean", "var", "count", "returns"):
+        torch.testing.assert_close(getattr(per_step, k), getattr(whole, k), rtol=1e-10, atol=1e-12)
+
+
 def test_gaussian_actor_is_sb3s_diagonal_gaussian_with_orthogonal_init():
     torch.manual_seed(0)
     actor, critic, _ = make_actor_critic(23, 6, -3.25, 3.25, [64, 64], distribution="gaussian", init="orthogonal",
@@ -128,6 +153,7 @@ def test_default_recipe_is_torchrl_and_the_dataclass_is_the_config():
     ({"log_std_init": 7}, "ppo.log_std_init=7 is not valid: it must be a number in [-5, 5]"),
     ({"adam_eps": 0}, "ppo.adam_eps=0 is not valid: it must be positive."),
     ({"obs_norm_update": "episode"}, "ppo.obs_norm_update='episode' is not valid; accepted: rollout, step."),
+    ({"reward_norm_update": "episode"}, "ppo.reward_norm_update='episode' is not valid; accepted: rollout, step."),
 ])
 def test_recipe_errors_are_one_sentence(patch, needle):
     with pytest.raises(ConfigError) as e:

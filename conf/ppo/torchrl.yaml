@@ -29,6 +29,7 @@ ppo:
   max_grad_norm: 0.5
   reward_norm: return      # rewards / running std of the discounted return, clipped to +-clip_reward
   clip_reward: 10.0
+  reward_norm_update: rollout  # the return statistics learn from each whole rollout; step: at every step, as SB3
   reward_scale: 0.01       # only with reward_norm=scale
   adam_eps: 1.0e-5
   hidden: [64, 64]

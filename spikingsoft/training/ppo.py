@@ -56,7 +56,7 @@ REWARD_NORMS = ("return", "scale")
 """PPOConfig.reward_norm values."""
 
 OBS_NORM_UPDATES = ("rollout", "step")
-"""PPOConfig.obs_norm_update values."""
+"""PPOConfig.obs_norm_update and PPOConfig.reward_norm_update values."""
 
 BEFORE_RECIPE_KEYS = {"distribution": "tanh_normal", "init": "default", "adam_eps": 1e-8, "reward_norm": "scale",
                       "log_std_init": 0.0, "compile": False, "obs_norm_update": "rollout"}
@@ -97,6 +97,10 @@ class PPOConfig:
     reward_norm: str = "return"
     """`return`: rewards divided by the running std of the discounted return, clipped to ±clip_reward
     (reward_norm.ReturnNorm); `scale`: multiplied by reward_scale."""
+    reward_norm_update: str = "rollout"
+    """With reward_norm=return, when the return statistics learn: `rollout`, from all of a rollout's steps before
+    its rewards are scaled (one scale per rollout); `step`, at every step before that step's reward is scaled, as
+    Stable-Baselines3's VecNormalize. The statistics after a rollout are the same either way."""
     reward_scale: float = 0.01
     clip_reward: float = 10.0
     adam_eps: float = 1e-5
@@ -139,7 +143,7 @@ class PPOConfig:
                                  "adam_eps"),
                        nonnegative=("entropy_coeff", "critic_coeff"), schedules=LR_SCHEDULES)
         for key, accepted in (("distribution", DISTRIBUTIONS), ("init", INITS), ("reward_norm", REWARD_NORMS),
-                              ("obs_norm_update", OBS_NORM_UPDATES)):
+                              ("obs_norm_update", OBS_NORM_UPDATES), ("reward_norm_update", OBS_NORM_UPDATES)):
             if getattr(c, key) not in accepted:
                 raise ConfigError(f"ppo.{key}={getattr(c, key)!r} is not valid; accepted: {', '.join(accepted)}.")
         if not (isinstance(c.log_std_init, (int, float)) and -5.0 <= c.log_std_init <= 5.0):
@@ -352,7 +356,8 @@ class Trainer:
         }
         train = data.exclude("episode_reward", ("next", "episode_reward"))
         if self.reward_norm is not None:  # data is (num_envs, steps_per_env): time along dim 1
-            scaled = self.reward_norm(nxt["reward"].squeeze(-1), done).unsqueeze(-1)
+            scaled = self.reward_norm(nxt["reward"].squeeze(-1), done,
+                                      per_step=self.ppo.reward_norm_update == "step").unsqueeze(-1)
             stats["reward_scale"] = 1.0 / self.reward_norm.scale
         else:
             scaled = nxt["reward"] * self.ppo.reward_scale

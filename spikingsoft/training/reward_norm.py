@@ -6,9 +6,10 @@ This is Stable-Baselines3's `VecNormalize(norm_reward=True)` and Gymnasium's `No
 the returns the policy actually earns, from the first crawl (rewards of −l², tens per episode) to a policy that
 touches targets and rarely falls apart (−5000 on destruction), where a fixed scale fits only one stage.
 
-Applied to a whole rollout at once: the returns of all its steps update the statistics, then its rewards are
-scaled, so one rollout's rewards share one scale (SB3 updates the scale at every step of the rollout; the
-statistics after a rollout are the same).
+Applied to a whole rollout at once: by default the returns of all its steps update the statistics, then its
+rewards are scaled, so one rollout's rewards share one scale; `per_step=True` updates the statistics with each
+step's returns before scaling that step's rewards, as SB3 does (`ppo.reward_norm_update=step`). The statistics
+after a rollout are the same either way.
 """
 
 from __future__ import annotations
@@ -33,20 +34,27 @@ class ReturnNorm(nn.Module):
         self.register_buffer("count", torch.tensor(1e-4, dtype=torch.float64))  # SB3's RunningMeanStd start
 
     @torch.no_grad()
-    def forward(self, reward: Tensor, done: Tensor) -> Tensor:
+    def forward(self, reward: Tensor, done: Tensor, per_step: bool = False) -> Tensor:
         """reward, done: (B, T) in time order along dim 1 (done: the episode ended at that step). Returns the
-        scaled rewards (B, T), in reward's dtype, and advances the per-snake returns past the rollout."""
+        scaled rewards (B, T), in reward's dtype, and advances the per-snake returns past the rollout.
+        `per_step`: step t's rewards are scaled by the statistics of the returns up to step t (module docstring)."""
         r = reward.to(torch.float64)
         done = done.to(torch.bool)
         returns = torch.empty_like(r)
+        scale = torch.empty_like(r[0]) if per_step else None  # (T,): each step's divisor
         ret = self.returns.clone()
         for t in range(r.shape[1]):
             ret = ret * self.gamma + r[:, t]
             returns[:, t] = ret
+            if per_step:
+                self._update(ret)
+                scale[t] = torch.sqrt(self.var + self.eps)
             ret = torch.where(done[:, t], torch.zeros_like(ret), ret)
         self.returns.copy_(ret)
-        self._update(returns.reshape(-1))
-        scaled = r / torch.sqrt(self.var + self.eps)
+        if not per_step:
+            self._update(returns.reshape(-1))
+            scale = torch.sqrt(self.var + self.eps)
+        scaled = r / scale
         return scaled.clamp(-self.clip, self.clip).to(reward.dtype)
 
     def _update(self, x: Tensor) -> None:
