@@ -1,0 +1,4 @@
+- checkpoint=[results/torchrl_vs_sb3/ablation_rstep/rstep_dts_3x3_seed0/snapshots/checkpoint_3006464.pt]
+- episodes=1000
+- eval_seed=7
+- threads=1
