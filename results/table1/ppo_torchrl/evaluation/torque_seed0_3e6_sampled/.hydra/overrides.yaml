@@ -1,0 +1,4 @@
+- checkpoint=[results/table1/ppo_torchrl/runs/torque_3x3_seed0/snapshots/checkpoint_3006464.pt]
+- policy=sampled
+- episodes=1000
+- threads=1
