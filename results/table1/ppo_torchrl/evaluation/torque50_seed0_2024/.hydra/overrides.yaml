@@ -1,0 +1,3 @@
+- checkpoint=[results/table1/ppo_torchrl/in_progress/torque50_3x3_seed0,results/table1/ppo_torchrl/in_progress/torque50_3x3_seed0/snapshots/checkpoint_3006464.pt]
+- episodes=1000
+- threads=2
