@@ -86,7 +86,7 @@ class CompiledStep:
 
     `flat` must be the flat parameter of which `loss`'s parameters are views (`flat_params.flatten_parameters`):
     the steps write the new values into it, so the modules see them. Its `.grad` is left untouched. One compiled
-    function per number of steps per call (`steps`: up to STEPS_PER_CALL; a call: one), each compiled on first use."""
+    function per number of steps per call (1 to STEPS_PER_CALL), each compiled on first use."""
 
     def __init__(self, loss: MinibatchLoss, flat: nn.Parameter, optim: torch.optim.Adam, max_grad_norm: float,
                  keys: tuple[str, ...]):
@@ -126,10 +126,8 @@ class CompiledStep:
                                 for j in range(tensors[0].shape[0])])
 
         options = {"cpp_wrapper": True} if flat.device.type == "cpu" else None
-        self._compiled = {}  # steps per call -> compiled function (k = 0: one step on unstacked tensors)
-        self._make = lambda k: torch.compile(
-            (lambda theta, ea, eas, st, lr, *ts: one(theta, ea, eas, st, lr, ts)) if k == 0 else several,
-            options=options)
+        self._compiled = {}  # steps per call -> compiled function
+        self._make = lambda: torch.compile(several, options=options)
 
     def _loss(self, theta: torch.Tensor, *tensors: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         params = {name: theta[o:o + shape.numel()].view(shape) for name, o, shape in self._views}
@@ -138,14 +136,14 @@ class CompiledStep:
     def _run(self, k: int, tensors: tuple[torch.Tensor, ...]) -> torch.Tensor:
         fn = self._compiled.get(k)
         if fn is None:
-            fn = self._compiled[k] = self._make(k)
+            fn = self._compiled[k] = self._make()
         state = _adam_state(self.optim, self.flat)  # looked up each call: a resume replaces the state tensors
         self._lr.fill_(self.optim.param_groups[0]["lr"])
         return fn(self.flat.detach(), state["exp_avg"], state["exp_avg_sq"], state["step"], self._lr, *tensors)
 
     def __call__(self, *tensors: torch.Tensor) -> torch.Tensor:
         """One step on one minibatch (each tensor (batch, ...)) -> (n,) logged outputs."""
-        return self._run(0, tensors)
+        return self.steps(*(t.unsqueeze(0) for t in tensors))[0]
 
     def steps(self, *tensors: torch.Tensor) -> torch.Tensor:
         """k <= STEPS_PER_CALL consecutive steps in one call, minibatch j from each tensor's [j] -> (k, n)."""
