@@ -15,6 +15,7 @@ from omegaconf import DictConfig
 
 from .cli import unwritable
 from .config import build_task, device_of, set_threads, to_dict
+from .controllers import method_name, method_settings
 from .errors import ConfigError
 from .paper import size_label
 from .settings import whole_number
@@ -117,7 +118,8 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
     write_atomic(episodes_csv, buf.getvalue())
     snake = run_cfg["snake"]
     return {
-        "label": label, "controller": run_cfg["controller"]["name"], "snake": f"{snake['segments']}x{snake['nodes']}",
+        "label": label, "controller": run_cfg["controller"]["name"], "method": method_name(run_cfg["controller"]),
+        "method_settings": method_settings(run_cfg["controller"]), "snake": f"{snake['segments']}x{snake['nodes']}",
         "seed": run_cfg.get("seed"), "policy": c["policy"], "metrics": metrics, "episodes_csv": str(episodes_csv),
         "recordings": [str(p) for p in rrds], "seconds": time.perf_counter() - t0, "physics": task.physics,
     }
@@ -130,6 +132,9 @@ def row_label(r: dict, by: str) -> str:
     if by == "Snake Size":
         return size_label(r["snake"])
     name = METHOD_NAMES.get(r["controller"], r["controller"])
+    settings = r.get("method_settings", {})
+    if settings:  # e.g. "Vanilla with PPO (torque_limit=50)"
+        name += " (" + ", ".join(f"{k}={v:g}" for k, v in settings.items()) + ")"
     if r["policy"] == "sampled":
         name += " (sampled actions)"
     return name if by == "Algorithm" else f"{name}, {size_label(r['snake'])}"
@@ -153,7 +158,7 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
         ck = ckpt_io.load(p)
         rc = ck["config"]
         ident = ck["identity"]
-        label = run_label(ident["controller"], ident["snake"], rc.get("seed", 0), c["policy"])
+        label = run_label(method_name(rc["controller"]), ident["snake"], rc.get("seed", 0), c["policy"])
         if any(r["label"] == label for r in runs):
             label = f"{label}_{i}"
         runs.append(evaluate_one(rc, c, None if c["policy"] == "random" else ck, label, out_dir)
@@ -161,9 +166,9 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
     # group seeds of one method / snake size
     groups: dict[tuple, list[dict]] = {}
     for r in runs:
-        groups.setdefault((r["policy"], r["controller"], r["snake"]), []).append(r)
+        groups.setdefault((r["policy"], r["controller"], r["snake"], r["method"]), []).append(r)
     snakes = {k[2] for k in groups}
-    controllers = {(k[0], k[1]) for k in groups}
+    controllers = {(k[0], k[3]) for k in groups}
     by = "Algorithm" if len(snakes) == 1 else ("Snake Size" if len(controllers) == 1 else "Run")
     rows, summary = [], []
     table_rows = []  # (key, members, one checkpoint of a seed that has several)
@@ -179,7 +184,7 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
         if alone:
             label += f" (seed {members[0]['seed']}, {members[0].get('frames', 0):.2e} frames)"
         rows.append((label, agg))
-        summary.append({"row": label, "policy": key[0], "controller": key[1], "snake": key[2],
+        summary.append({"row": label, "policy": key[0], "controller": key[1], "snake": key[2], "method": key[3],
                         "runs": [m["label"] for m in members], "metrics": agg})
     md = table(rows, by)
     seeds_note = ("± is the std across training seeds" if any(len(v) > 1 for v in groups.values())

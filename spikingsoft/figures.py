@@ -43,6 +43,7 @@ from .controllers.dts_examples import (  # noqa: E402
     figure2_example,
     figure3_example,
 )
+from .controllers import method_name  # noqa: E402
 from .errors import ConfigError  # noqa: E402
 from .training import checkpoint as ckpt_io  # noqa: E402
 from .training.logs import read_scalars  # noqa: E402
@@ -149,9 +150,10 @@ SIZE_CONTROLLER = "dts"
 """Fig. 4 right compares snake sizes under the SpikingSoft (DTS) controller."""
 METHOD_ORDER = ("dts", "torque", "cpg")
 GRID_POINTS = 200
-GROUPINGS = {"method": ("controller", "snake", METHOD_SNAKE, "by controller (snake 3x3)"),
+GROUPINGS = {"method": ("method", "snake", METHOD_SNAKE, "by controller (snake 3x3)"),
              "size": ("snake", "controller", SIZE_CONTROLLER, "by snake size, segments x nodes (dts controller)")}
-"""by -> (identity key grouped on, identity key filtered on, the value kept, title words)."""
+"""by -> (identity key grouped on, identity key filtered on, the value kept, title words); a method is a controller
+and the settings that make it one of its own (`controllers.method_name`: "torque50" for vanilla torque at ±50)."""
 
 
 class Curve(NamedTuple):
@@ -233,7 +235,8 @@ def reward_curves(runs: list[Path], by: str, smooth: int = 10) -> dict[str, Curv
         except ConfigError as e:
             print(f"note: skipping {run}: {e}")
             continue
-        ident = ck["identity"]
+        controller = ck.get("config", {}).get("controller") or {"name": ck["identity"]["controller"]}
+        ident = {**ck["identity"], "method": method_name(controller)}
         if ident.get(other) != wanted:
             continue
         seeds.setdefault(str(ident.get(key)), []).append((run, ck.get("config", {}).get("seed")))

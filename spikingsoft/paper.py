@@ -5,7 +5,8 @@
     python -m spikingsoft.paper curve EVAL/metrics.json [...] [--out RUN/success_vs_frames.csv]
 
 Each metrics.json is what `evaluate.py` wrote (its `table` rows: one per method or snake size, mean ± std across
-seeds). Rows are matched to the paper's by label; a paper row we have not run shows "not run".
+seeds). Rows are matched to the paper's by label, each of ours beneath the paper's row it begins with (a variant,
+e.g. "Vanilla with PPO (torque_limit=50)", on a line of its own); a paper row we have not run shows "not run".
 
 `curve` is success against training frames: evaluate a run's snapshots and final checkpoint in one call
 (`evaluate.py "checkpoint=[RUN/snapshots/checkpoint_1007616.pt,...,RUN]" episodes=1000`), then list each
@@ -84,13 +85,14 @@ def compare(which: str, metrics_files: list[str | Path]) -> str:
     for label, (sr, gt, tr, si) in paper.items():
         lines.append(f"| {label} | paper | 5 | {_pm(*sr, True)} | {_pm(*gt, False)} | {_pm(*tr, False)} | "
                      f"{_pm(si[0], si[1], True)} |")
-        key = label if label in ours else next((k for k in ours if k.startswith(label)), None)
-        if key is None:
+        keys = sorted((k for k in ours if k.startswith(label)), key=lambda k: (k != label, k))
+        if not keys:
             lines.append(f"| | **ours** | - | not run | | | |")
-            continue
-        o_sr, o_gt, o_tr, o_si, seeds = _ours(ours[key])
-        lines.append(f"| | **ours** | {seeds if label != 'Random action' else '-'} | {o_sr} | {o_gt} | {o_tr} | "
-                     f"{o_si} |")
+        for key in keys:  # the row itself, then its variants ("Vanilla with PPO (torque_limit=50)", sampled actions)
+            o_sr, o_gt, o_tr, o_si, seeds = _ours(ours[key])
+            variant = key[len(label):].strip(" ,")
+            lines.append(f"|{' ' + variant + ' ' if variant else ' '}| **ours** | {seeds if label != 'Random action' else '-'} | {o_sr} | {o_gt} | "
+                         f"{o_tr} | {o_si} |")
     notes = "; ".join(f"{e} episodes, eval_seed={s}, {t:g} s limit" for e, s, t in sorted(episodes))
     return "\n".join(lines) + f"\n\nOurs: {notes}; ± is the std across training seeds where a row has several, " \
                               "else over episodes. The paper's ± is across its five seeds.\n"
@@ -110,7 +112,7 @@ def curve(metrics_files: list[str | Path]) -> tuple[str, str]:
             if "frames" not in r:
                 raise SystemExit(f"error: {f} has a run without frames ({r.get('label')!r}): evaluate checkpoints "
                                  "with this version of evaluate.py, which records them.")
-            run = run_label(r["controller"], r["snake"], r["seed"], r["policy"])
+            run = run_label(r.get("method", r["controller"]), r["snake"], r["seed"], r["policy"])
             rows.append((run, int(r["frames"]), r["metrics"]["success_rate"], r["metrics"]["game_time_mean"]))
     rows.sort()
     md = ["| run | frames | success | game time (s) |", "|---|---|---|---|"]

@@ -183,6 +183,36 @@ def test_sampled_evaluation_is_labelled(trained_run, tmp_path):
     assert (tmp_path / "episodes_dts_3x3_seed0_sampled.csv").is_file()
 
 
+def test_torque_at_another_bound_is_a_row_and_a_label_of_its_own(tmp_path):
+    """Vanilla torque at the paper's ±50 beside the default ±0.1, evaluated together: two rows, two episode files,
+    not one mean of "seeds" that share seed 0 (nor one file written over the other)."""
+    from spikingsoft.training import checkpoint as ckpt_io
+
+    cfg = {"controller": {"name": "torque"}, "snake": {"segments": 3, "nodes": 3},
+           "env": {"compile": False, "control_hz": 20.0},
+           "ppo": {"total_frames": 8, "steps_per_env": 2, "time_limit": 0.3, "epochs": 1, "minibatch_size": 8},
+           "num_envs": 4, "dtype": "float32", "seed": 0}
+    Trainer(cfg, tmp_path / "small").train(progress=False)
+    ck = ckpt_io.load(tmp_path / "small")
+    ck["config"]["controller"]["torque_limit"] = 50.0  # the same network, at the paper's bound
+    (tmp_path / "large").mkdir()
+    torch.save(ck, tmp_path / "large" / "checkpoint.pt")
+    out = tmp_path / "eval"
+    r = evaluate([f"checkpoint=[{tmp_path / 'small'},{tmp_path / 'large'}]", "episodes=2", *FAST,
+                  f"hydra.run.dir={out}"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert [row["row"] for row in m["table"]] == ["Vanilla with PPO", "Vanilla with PPO (torque_limit=50)"]
+    assert [run["label"] for run in m["runs"]] == ["torque_3x3_seed0", "torque50_3x3_seed0"]
+    assert [run["method"] for run in m["runs"]] == ["torque", "torque50"]
+    assert (out / "episodes_torque_3x3_seed0.csv").is_file() and (out / "episodes_torque50_3x3_seed0.csv").is_file()
+    from spikingsoft.paper import compare
+
+    md = compare("table1", [out / "metrics.json"]).splitlines()
+    i = next(i for i, line in enumerate(md) if line.startswith("| Vanilla with PPO | paper |"))
+    assert md[i + 1].startswith("| | **ours** | 1 |") and md[i + 2].startswith("| (torque_limit=50) | **ours** | 1 |")
+
+
 def test_random_policy_without_checkpoint(tmp_path):
     r = evaluate(["policy=random", "controller=cpg", "episodes=2", *FAST, f"hydra.run.dir={tmp_path}"])
     assert r.returncode == 0, r.stderr[-3000:]

@@ -51,6 +51,17 @@ def test_smoothing_is_a_trailing_mean_over_logged_values():
     assert np.allclose(smoothed(np.array([4.0, 8.0]), 1), [4.0, 8.0])
 
 
+def test_torque_at_another_bound_is_a_curve_of_its_own(runs):
+    big = fake_run(runs / "5_torque50_3x3_seed0", "torque", "3x3", 0, {1: 100, 2: 200}, {1: -50, 2: -30})
+    ck = torch.load(big / "checkpoint.pt", weights_only=False)
+    ck["config"]["controller"]["torque_limit"] = 50.0
+    torch.save(ck, big / "checkpoint.pt")
+    curves = reward_curves(find_runs([runs]), "method", smooth=1)
+    assert list(curves) == ["dts", "torque", "torque50"]
+    assert np.allclose(curves["torque"].mean, np.interp(curves["torque"].frames, [100, 200], [-5, -7]))
+    assert np.allclose(curves["torque50"].mean, np.interp(curves["torque50"].frames, [100, 200], [-50, -30]))
+
+
 def test_curves_by_method_match_a_hand_computation(runs, capsys):
     curves = reward_curves(find_runs([runs]), "method", smooth=1)
     assert "cpg" not in curves and "4_cpg_3x3_seed0" in capsys.readouterr().out  # skipped with a note

@@ -1,4 +1,4 @@
-# Vanilla RL in torque space. The paper's literal [-50, 50] destroys this soft rod within half a second;
-# the default gives the same torque budget as the DTS controller (C_t). torque_limit=50 still runs.
+# Vanilla RL in torque space. The default gives the same torque budget as the DTS controller (C_t); the paper's
+# literal bound is torque_limit=50 (it trains here, after early rollouts that destroy nearly every episode).
 name: torque
 torque_limit: 0.1   # N·m

@@ -19,4 +19,18 @@ def make_controller(name: str, segments: int, dt: float, **params) -> Controller
     return from_dict(CONTROLLERS[name], params, f"controller={name}", prefix="controller", segments=segments, dt=dt)
 
 
-__all__ = ["CONTROLLERS", "CPGController", "Controller", "DTSController", "TorqueController", "make_controller"]
+def method_settings(controller_cfg: dict) -> dict:
+    """The settings that make a controller configuration a method of its own in tables, labels and figures (e.g.
+    {"torque_limit": 50.0} for vanilla torque at a bound other than its default); {} for the default method."""
+    cls = CONTROLLERS.get(controller_cfg.get("name"))
+    return cls.method_settings(controller_cfg) if cls else {}
+
+
+def method_name(controller_cfg: dict) -> str:
+    """The short name of a controller configuration in run labels, file names and figure legends: the controller's
+    name, followed by the value of each setting of `method_settings` ("dts", "torque", "torque50", "torque0.5")."""
+    return str(controller_cfg.get("name")) + "".join(f"{v:g}" for v in method_settings(controller_cfg).values())
+
+
+__all__ = ["CONTROLLERS", "CPGController", "Controller", "DTSController", "TorqueController", "make_controller", "method_name",
+           "method_settings"]

@@ -65,6 +65,12 @@ class Controller:
         """Extra per-env (B, ·) tensors for evaluation and recording (membrane potentials, thresholds, ...)."""
         return {}
 
+    @classmethod
+    def method_settings(cls, params: dict) -> dict:
+        """Of a controller configuration (the `controller` config group, a dict), the settings that make it a method
+        of its own beside this controller's default one (they name it in tables and labels); none by default."""
+        return {}
+
     def clip(self, action: Tensor) -> Tensor:
         lo, hi = self.action_bounds
         return action.clamp(lo, hi)

@@ -1,7 +1,9 @@
 """Vanilla RL: the action is the segment torque itself, Γ_s in [-torque_limit, torque_limit].
 
-The paper's literal range is [-50, 50]; on this soft rod (E = 50) that destroys the snake within half a second,
-so the default limit is C_t = 0.1, the DTS controller's torque budget (DESIGN.md). `torque_limit=50` still runs.
+The paper's literal range is [-50, 50]; the default limit is C_t = 0.1, the DTS controller's torque budget
+(DESIGN.md). At `torque_limit=50` the first policies (a Gaussian of std 1 N·m) destroy nearly every episode of this
+soft rod (E = 50), and PPO still learns to act small (results/torque_bound). A bound other than the default is a
+method of its own in tables and labels ("torque50").
 Nothing is added to the observation.
 """
 
@@ -21,6 +23,11 @@ class TorqueController(Controller):
     """N·m."""
 
     name = "torque"
+
+    @classmethod
+    def method_settings(cls, params: dict) -> dict:
+        limit = float(params.get("torque_limit", cls.torque_limit))
+        return {} if limit == cls.torque_limit else {"torque_limit": limit}
 
     def __post_init__(self) -> None:
         if not self.torque_limit > 0:
