@@ -185,6 +185,35 @@ def test_killed_run_resumes_from_its_last_checkpoint(tmp_path):
     assert not list(run_dir.glob(".checkpoint.pt.*.tmp"))
 
 
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_stop_signal_ends_the_iteration_with_a_checkpoint_and_resume_continues(tmp_path, sig):
+    """SIGTERM (a scheduler's pre-emption) or Ctrl-C: the iteration in progress finishes and is checkpointed, though
+    the periodic checkpoint is far off; the exit status says which signal; resume continues from that iteration."""
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "train.py", *SMALL, "ppo.total_frames=100000",
+                             "ppo.checkpoint_every=1000", f"hydra.run.dir={run_dir}"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    frames_csv = run_dir / "logs" / "csv" / "scalars" / "frames.csv"
+    deadline = time.time() + 300
+    while time.time() < deadline and not (frames_csv.exists() and len(frames_csv.read_text().splitlines()) >= 2):
+        time.sleep(0.2)
+    assert not (run_dir / "checkpoint.pt").exists()  # no periodic checkpoint yet: the stop must write one
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + sig, err[-2000:]
+    ck = ckpt_io.load(run_dir / "checkpoint.pt")
+    it = ck["iteration"]
+    assert it >= 2 and ck["frames"] == it * 16
+    assert [i for i, _ in read_scalars(run_dir)["frames"]] == list(range(1, it + 1))
+    assert f"stopped by {sig.name} at {it * 16} frames (iteration {it}), checkpoint written; continue with: " \
+           f"python train.py resume={run_dir}" in out
+    assert "Traceback" not in err
+    r = run_train([f"resume={run_dir}", f"ppo.total_frames={(it + 1) * 16}"])
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert f"resuming {run_dir} at iteration {it}" in r.stdout and "stopped by" not in r.stdout
+    assert ckpt_io.load(run_dir / "checkpoint.pt")["iteration"] == it + 1
+
+
 def test_resume_with_another_snake_is_refused_in_one_sentence(tmp_path):
     t = Trainer(tiny_cfg(total=16), tmp_path)
     t.train(progress=False)

@@ -39,6 +39,7 @@ from .flat_params import flatten_parameters
 from .reward_norm import ReturnNorm
 from .sgd_step import STEPS_PER_CALL, CompiledStep, EagerStep, MinibatchLoss
 from .step_norm import NORM_KEY, StepObsNorm, prenormalised
+from .stop import StopRequest
 
 log = logging.getLogger(__name__)
 
@@ -191,6 +192,8 @@ class Trainer:
 
     def __init__(self, cfg: dict, run_dir: str | Path, resume: dict | None = None):
         self.run_dir = Path(run_dir)
+        self.stopped_by: int | None = None
+        """The signal that stopped the last train() call before total_frames (SIGTERM, SIGINT), else None."""
         self.ppo = PPOConfig.from_dict(cfg.get("ppo", {}), checkpoint=resume is not None)
         # the checkpoint keeps every setting, so a resume or an evaluation rebuilds this recipe whatever the defaults
         # of the day
@@ -290,7 +293,8 @@ class Trainer:
 
     # --- training ----------------------------------------------------------------------------------------------
     def train(self, progress: bool = True, on_iteration=None) -> dict:
-        """Train until total_frames; returns the last iteration's metrics."""
+        """Train until total_frames, or until a stop signal ends the iteration in progress (`stopped_by`; see
+        `stop.StopRequest`), with a checkpoint either way; returns the last iteration's metrics."""
         remaining = self.ppo.total_frames - self.frames
         if remaining <= 0:
             log.info("nothing to do: %d frames already trained", self.frames)
@@ -314,6 +318,18 @@ class Trainer:
                               auto_register_policy_transforms=False)
         bar = _progress(self.ppo.total_frames, self.frames, progress)
         metrics: dict = {}
+        with StopRequest() as stop:
+            metrics = self._iterate(collector, logger, bar, on_iteration, stop)
+        self.stopped_by = stop.signum
+        collector.shutdown()
+        bar.close()
+        self.save()
+        logger.close()
+        return metrics
+
+    def _iterate(self, collector, logger, bar, on_iteration, stop: StopRequest) -> dict:
+        """Collect and update until the collector's frames are done or a stop is requested; the last metrics."""
+        metrics: dict = {}
         t_collect = time.perf_counter()
         for data in collector:
             collect_s = time.perf_counter() - t_collect
@@ -333,12 +349,10 @@ class Trainer:
                             destroyed=f"{metrics['destruction_rate']:.0%}", fps=f"{metrics['fps']:.0f}")
             if on_iteration is not None:
                 on_iteration(self, metrics)
+            if stop.requested:
+                break
             collector.update_policy_weights_()
             t_collect = time.perf_counter()
-        collector.shutdown()
-        bar.close()
-        self.save()
-        logger.close()
         return metrics
 
     def _update(self, data: TensorDict) -> dict:

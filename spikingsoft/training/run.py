@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+import sys
 from pathlib import Path
 
 from omegaconf import DictConfig
@@ -93,4 +95,9 @@ def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
 
     png = plot_curves(run_dir)
     print(f"checkpoint: {run_dir / ckpt_io.FILENAME}\ncurves: {png}\nlogs: {run_dir / 'logs'}")
+    stopped = getattr(trainer, "stopped_by", None)
+    if stopped is not None:
+        print(f"stopped by {signal.Signals(stopped).name} at {trainer.frames} frames (iteration {trainer.iteration}), "
+              f"checkpoint written; continue with: python train.py resume={run_dir}")
+        sys.exit(128 + stopped)  # the shell's convention for a process ended by that signal
     return run_dir
