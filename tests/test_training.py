@@ -185,10 +185,28 @@ def test_killed_run_resumes_from_its_last_checkpoint(tmp_path):
     assert not list(run_dir.glob(".checkpoint.pt.*.tmp"))
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_stop_signal_ends_the_iteration_with_a_checkpoint_and_resume_continues(tmp_path, sig):
-    """SIGTERM (a scheduler's pre-emption) or Ctrl-C: the iteration in progress finishes and is checkpointed, though
+def test_stop_request_marks_the_first_signal_and_gives_the_second_back():
+    """Ctrl-C once: marked, not raised; the handler is back at once, so a second Ctrl-C interrupts."""
+    import os
+
+    from spikingsoft.training.stop import StopRequest
+
+    before = signal.getsignal(signal.SIGINT)
+    with StopRequest() as stop:
+        assert not stop.requested
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.1)
+        assert stop.signum == signal.SIGINT and signal.getsignal(signal.SIGINT) is before
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.1)
+    assert signal.getsignal(signal.SIGINT) is before and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
+def test_sigterm_ends_the_iteration_with_a_checkpoint_and_resume_continues(tmp_path):
+    """SIGTERM (a scheduler's pre-emption, `kill`): the iteration in progress finishes and is checkpointed, though
     the periodic checkpoint is far off; the exit status says which signal; resume continues from that iteration."""
+    sig = signal.SIGTERM
     run_dir = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "train.py", *SMALL, "ppo.total_frames=100000",
                              "ppo.checkpoint_every=1000", f"hydra.run.dir={run_dir}"], cwd=ROOT,
