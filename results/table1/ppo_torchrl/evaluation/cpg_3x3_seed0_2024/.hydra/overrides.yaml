@@ -1,0 +1,3 @@
+- checkpoint=[results/table1/ppo_torchrl/runs/cpg_3x3_seed0]
+- episodes=1000
+- threads=1

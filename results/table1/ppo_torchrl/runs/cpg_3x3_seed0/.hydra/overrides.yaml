@@ -1,0 +1,3 @@
+- controller=cpg
+- seed=0
+- threads=1
