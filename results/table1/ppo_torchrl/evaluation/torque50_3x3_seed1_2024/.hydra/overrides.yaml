@@ -1,0 +1,3 @@
+- checkpoint=[results/table1/ppo_torchrl/runs/torque50_3x3_seed1]
+- episodes=1000
+- threads=1

@@ -1,3 +1,0 @@
-- controller=cpg
-- seed=0
-- threads=1

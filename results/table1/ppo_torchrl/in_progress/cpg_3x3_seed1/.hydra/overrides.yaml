@@ -1,0 +1,3 @@
+- controller=cpg
+- seed=1
+- threads=1
