@@ -91,7 +91,8 @@ def compare(which: str, metrics_files: list[str | Path]) -> str:
         for key in keys:  # the row itself, then its variants ("Vanilla with PPO (torque_limit=50)", sampled actions)
             o_sr, o_gt, o_tr, o_si, seeds = _ours(ours[key])
             variant = key[len(label):].strip(" ,")
-            lines.append(f"|{' ' + variant + ' ' if variant else ' '}| **ours** | {seeds if label != 'Random action' else '-'} | {o_sr} | {o_gt} | "
+            first = f" {variant} " if variant else " "
+            lines.append(f"|{first}| **ours** | {seeds if label != 'Random action' else '-'} | {o_sr} | {o_gt} | "
                          f"{o_tr} | {o_si} |")
     notes = "; ".join(f"{e} episodes, eval_seed={s}, {t:g} s limit" for e, s, t in sorted(episodes))
     return "\n".join(lines) + f"\n\nOurs: {notes}; ± is the std across training seeds where a row has several, " \

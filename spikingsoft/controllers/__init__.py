@@ -32,5 +32,5 @@ def method_name(controller_cfg: dict) -> str:
     return str(controller_cfg.get("name")) + "".join(f"{v:g}" for v in method_settings(controller_cfg).values())
 
 
-__all__ = ["CONTROLLERS", "CPGController", "Controller", "DTSController", "TorqueController", "make_controller", "method_name",
-           "method_settings"]
+__all__ = ["CONTROLLERS", "CPGController", "Controller", "DTSController", "TorqueController", "make_controller",
+           "method_name", "method_settings"]

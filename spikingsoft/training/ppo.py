@@ -317,7 +317,6 @@ class Trainer:
                               total_frames=-(-remaining // self.frames_per_batch) * self.frames_per_batch,
                               auto_register_policy_transforms=False)
         bar = _progress(self.ppo.total_frames, self.frames, progress)
-        metrics: dict = {}
         with StopRequest() as stop:
             metrics = self._iterate(collector, logger, bar, on_iteration, stop)
         self.stopped_by = stop.signum
