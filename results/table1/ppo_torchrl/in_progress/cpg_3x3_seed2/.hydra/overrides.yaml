@@ -1,0 +1,3 @@
+- controller=cpg
+- seed=2
+- threads=1
