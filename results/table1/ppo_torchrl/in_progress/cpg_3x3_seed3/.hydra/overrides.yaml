@@ -1,0 +1,3 @@
+- controller=cpg
+- seed=3
+- threads=1
