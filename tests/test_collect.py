@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-RUN = ROOT / "results" / "table1" / "runs" / "dts_3x3_seed0"  # a committed, finished run: 10,002,432 frames
+RUN = ROOT / "results" / "table1" / "ppo_sb3" / "runs" / "dts_3x3_seed0"  # a committed, finished run: 10,002,432 frames
 
 
 def write_evaluation(ev: Path, checkpoint: Path, success: float) -> None:

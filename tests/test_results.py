@@ -47,7 +47,7 @@ def test_success_counts_within_noise_tell_round_off_from_a_broken_replay():
 
 def test_the_tables_have_runs():
     names = {p.relative_to(ROOT).as_posix() for p in RUNS}
-    assert "results/table1/runs/dts_3x3_seed0" in names and "results/table1/runs/torque_3x3_seed0" in names
+    assert "results/table1/ppo_sb3/runs/dts_3x3_seed0" in names and "results/table1/ppo_sb3/runs/torque_3x3_seed0" in names
 
 
 @pytest.mark.parametrize("run", RUNS, ids=lambda p: p.relative_to(ROOT / "results").as_posix())

@@ -3,7 +3,7 @@
 # n_steps = 512 (SB3's is 2048) and a linear learning-rate schedule (3e-4 to 0 at total_frames). MlpPolicy (2x64
 # tanh actor and critic, Gaussian with a state-independent log std), VecNormalize on observations and rewards, 50 s
 # training episodes. dts 3x3 (L = 6) on the 1000 fixed targets at 1e7 frames: seeds 0/1/2 87.2%, 85.4%, 87.5%
-# (results/table1/); side by side with the TorchRL default in results/torchrl_vs_sb3/. Keys shared with
+# (results/table1/ppo_sb3/); side by side with the TorchRL default in results/torchrl_vs_sb3/. Keys shared with
 # conf/ppo/torchrl.yaml mean the same; SB3's own names in brackets.
 num_envs: 16               # snakes stepped together (SB3's n_envs)
 threads: 1                 # SB3's minibatch-64 updates ran 2x slower on 2 threads (1,060 vs 2,100 frames/s here)
