@@ -1,0 +1,4 @@
+- checkpoint=[results/table1/runs/dts_3x3_seed0,results/table1/runs/dts_3x3_seed1,results/table1/runs/dts_3x3_seed2,results/table1/runs/dts_3x3_seed3,results/table1/runs/dts_3x3_seed4]
+- episodes=1000
+- eval_seed=2024
+- threads=1
