@@ -3,7 +3,7 @@ PY ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# evaluation targets whose first two the shipped dts_3x3 reaches (all 8 here), so the recording shows it working
+# evaluation targets whose first two the shipped dts_3x3 reaches (6 of the 8 here), so the recording shows it working
 DEMO_SEED ?= 2
 
 .PHONY: setup demo sim-demo test bench clean

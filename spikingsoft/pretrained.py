@@ -17,6 +17,7 @@ from typing import Callable
 import numpy as np
 import torch
 
+from .controllers import method_settings
 from .errors import ConfigError
 from .training import checkpoint as ckpt_io
 
@@ -124,7 +125,8 @@ def write_index(index: dict) -> None:
              "| name | what | frames | success | game time (s) | total reward | command |", "|---|---|---|---|---|---|---|"]
     for k, e in sorted(index.items()):
         by = f", {e['trainer']}" if e.get("trainer", "train.py") != "train.py" else ""
-        lines.append(f"| `{k}` | {e['controller']} {e['snake']} (L = {e['length']:g} m), seed {e['seed']}{by} | {e['frames']:.2e} | "
+        settings = "".join(f" ({k2}={v:g})" for k2, v in e.get("method_settings", {}).items())
+        lines.append(f"| `{k}` | {e['controller']}{settings} {e['snake']} (L = {e['length']:g} m), seed {e['seed']}{by} | {e['frames']:.2e} | "
                      f"{e['success']:.1%} | {e['game_time']:.1f} | {e['total_reward']:.0f} | `{e['command']}` |")
     INDEX_MD.write_text("\n".join(lines) + "\n")
 
@@ -148,7 +150,8 @@ def add(name: str, run: str | Path, evaluation: str | Path, command: str) -> dic
     index = json.loads(INDEX_JSON.read_text()) if INDEX_JSON.exists() else {}
     ident = ck["identity"]
     index[name] = {
-        "controller": ident["controller"], "snake": ident["snake"], "seed": ck["config"].get("seed", 0),
+        "controller": ident["controller"], "method_settings": method_settings(ck["config"]["controller"]),
+        "snake": ident["snake"], "seed": ck["config"].get("seed", 0),
         "length": float(ck["config"]["snake"]["length"]),
         "frames": int(ck["frames"]), "episodes": int(m["episodes"]), "eval_seed": 2024,
         "success": m["success_rate"], "game_time": m["game_time_mean"], "total_reward": m["total_reward_mean"],

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -242,7 +243,8 @@ def test_the_trainers_loss_gives_clipppolosss_functional_gradients_bitwise(tmp_p
 
 def test_default_path_and_shipped_policies_need_no_stable_baselines3(tmp_path):
     """With Stable-Baselines3 unimportable, train.py trains the default recipe and evaluate.py plays a shipped
-    policy that SB3 trained (exported to our format): SB3 is an optional extra, not a core dependency."""
+    policy and a committed run that SB3 trained (exported to our format): SB3 is an optional extra, not a core
+    dependency."""
     import subprocess
     import sys
     from pathlib import Path
@@ -256,12 +258,14 @@ def test_default_path_and_shipped_policies_need_no_stable_baselines3(tmp_path):
                             f"hydra.run.dir={run}"], cwd=root, capture_output=True, text=True, timeout=300)
     assert train.returncode == 0, train.stderr[-2000:]
     assert ckpt_io.load(run)["frames"] == 16
-    ev = subprocess.run([sys.executable, "-c", block, "evaluate.py", "checkpoint=pretrained/dts_3x3", "episodes=2",
-                         "batch=2", "threads=1", f"hydra.run.dir={tmp_path / 'eval'}"], cwd=root, capture_output=True,
-                        text=True, timeout=300)
+    sb3_run = "results/table1/ppo_sb3/runs/dts_3x3_seed2"
+    assert ckpt_io.load(root / sb3_run)["policy_format"] == "sb3"  # trained by SB3
+    ev = subprocess.run([sys.executable, "-c", block, "evaluate.py", f"checkpoint=[pretrained/dts_3x3,{sb3_run}]",
+                         "episodes=2", "batch=2", "threads=1", f"hydra.run.dir={tmp_path / 'eval'}"], cwd=root,
+                        capture_output=True, text=True, timeout=300)
     assert ev.returncode == 0, ev.stderr[-2000:]
-    assert ckpt_io.load(root / "pretrained" / "dts_3x3")["policy_format"] == "sb3"  # trained by SB3
-    assert (tmp_path / "eval" / "metrics.json").is_file()
+    played = json.loads((tmp_path / "eval" / "metrics.json").read_text())["runs"]
+    assert [r["label"] for r in played] == ["dts_3x3_seed1", "dts_3x3_seed2"]
     sb3 = subprocess.run([sys.executable, "-c", block, "train.py", "ppo=sb3", f"hydra.run.dir={tmp_path / 'sb3'}"],
                          cwd=root, capture_output=True, text=True, timeout=300)
     assert sb3.returncode != 0 and "Traceback" not in sb3.stderr
