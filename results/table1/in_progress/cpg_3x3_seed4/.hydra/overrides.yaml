@@ -1,0 +1,3 @@
+- controller=cpg
+- seed=4
+- threads=1
