@@ -126,15 +126,14 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
 
 
 def row_label(r: dict, by: str) -> str:
+    settings = r.get("method_settings", {})  # "Vanilla with PPO (torque_limit=50)", "Random action (torque_limit=50)"
+    variant = " (" + ", ".join(f"{k}={v:g}" for k, v in settings.items()) + ")" if settings else ""
     if r["policy"] == "random":
-        name = "Random action"
+        name = "Random action" + variant
         return name if by == "Algorithm" else f"{name} ({r['snake']})"
     if by == "Snake Size":
         return size_label(r["snake"])
-    name = METHOD_NAMES.get(r["controller"], r["controller"])
-    settings = r.get("method_settings", {})
-    if settings:  # e.g. "Vanilla with PPO (torque_limit=50)"
-        name += " (" + ", ".join(f"{k}={v:g}" for k, v in settings.items()) + ")"
+    name = METHOD_NAMES.get(r["controller"], r["controller"]) + variant
     if r["policy"] == "sampled":
         name += " (sampled actions)"
     return name if by == "Algorithm" else f"{name}, {size_label(r['snake'])}"
@@ -152,7 +151,7 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
                           "actions with policy=random.")
     runs = []
     if not paths:  # random actions on the configured controller and snake
-        runs.append(evaluate_one(c, c, None, f"random_{c['controller']['name']}_{c['snake']['segments']}x"
+        runs.append(evaluate_one(c, c, None, f"random_{method_name(c['controller'])}_{c['snake']['segments']}x"
                                                f"{c['snake']['nodes']}", out_dir))
     for i, p in enumerate(paths):
         ck = ckpt_io.load(p)

@@ -74,12 +74,17 @@ def compare(which: str, metrics_files: list[str | Path]) -> str:
     """Markdown: each paper row with ours beneath it (seeds, success, game time, reward, silence)."""
     first, paper = PAPER[which]
     ours: dict[str, dict] = {}
+    source: dict[str, str | Path] = {}
     episodes = set()
     for f in metrics_files:
         d = json.loads(Path(f).read_text())
         episodes.add((d["episodes"], d["eval_seed"], d["time_limit"]))
         for row in d["table"]:
-            ours[_row_key(which, row)] = row["metrics"]
+            key = _row_key(which, row)
+            if key in ours:  # a row's seeds are averaged within one evaluation; two of them would hide one
+                raise SystemExit(f"error: {source[key]} and {f} both hold the row {key!r}: evaluate that row's "
+                                 "runs together (evaluate.py \"checkpoint=[...]\") and give its metrics.json once.")
+            ours[key], source[key] = row["metrics"], f
     lines = [f"| {first} | | training seeds | Success Rate ↑ | Game Time (s) ↓ | Total Reward ↑ | Silence Rate ↑ |",
              "|---|---|---|---|---|---|---|"]
     for label, (sr, gt, tr, si) in paper.items():

@@ -81,3 +81,33 @@ def test_table2_takes_a_one_size_evaluation_by_its_snake(tmp_path):
     assert md[i + 1] == "| | **ours** | 1 | 81.60% | 27.06 ± 15.44 | -992.41 ± 768.33 | 21.33% ± 6.50% |"
     assert md[md.index("| 3 node 3 segment | paper | 5 | 89.33% ± 0.47% | 19.24 ± 11.09 | -805.18 ± 669.44 | "
                        "26.42% ± 7.57% |") + 1] == "| | **ours** | - | not run | | | |"
+
+
+def test_random_actions_at_another_bound_stand_under_the_random_row(tmp_path):
+    """evaluate.py policy=random controller.torque_limit=50 labels its row by the bound; compare puts it beneath the
+    paper's random row as a variant of its own, beside the row at the default bound."""
+    from spikingsoft.evaluate_cmd import row_label
+
+    r50 = {"policy": "random", "controller": "torque", "snake": "3x3", "method_settings": {"torque_limit": 50.0}}
+    assert row_label(r50, "Algorithm") == "Random action (torque_limit=50)"
+    assert row_label({**r50, "method_settings": {}}, "Algorithm") == "Random action"
+    metrics = {"success_rate": 0.001, "game_time_mean": 49.95, "game_time_std": 1.58, "total_reward_mean": -5047.0,
+               "total_reward_std": 164.66, "silence_rate": 0.0, "silence_rate_std": 0.0}
+    a = metrics_file(tmp_path, [{"row": "Random action (torque_limit=50)", "metrics": metrics}], "r50.json")
+    b = metrics_file(tmp_path, [{"row": "Random action", "metrics": {**metrics, "success_rate": 0.047}}], "r.json")
+    md = compare("table1", [a, b]).splitlines()
+    j = md.index("| Random action | paper | 5 | 9.70% ± 2.28% | 46.71 ± 10.19 | -13769.06 ± 9274.31 | 0.00% |")
+    assert md[j + 1].startswith("| | **ours** | - | 4.70% |")
+    assert md[j + 2].startswith("| (torque_limit=50) | **ours** | - | 0.10% |")
+
+
+def test_a_row_in_two_evaluations_is_one_sentence(tmp_path):
+    """Two metrics.json files that both hold a row would hide one of them (a row averages its seeds within one
+    evaluation): refused, naming both files and the row."""
+    metrics = {"success_rate": 0.05, "game_time_mean": 48.0, "game_time_std": 6.0, "total_reward_mean": -6000.0,
+               "total_reward_std": 4000.0, "silence_rate": 0.0, "silence_rate_std": 0.0}
+    a = metrics_file(tmp_path, [{"row": "Random action", "metrics": metrics}], "a.json")
+    b = metrics_file(tmp_path, [{"row": "Random action", "metrics": metrics}], "b.json")
+    with pytest.raises(SystemExit, match=r"^error: .*a\.json and .*b\.json both hold the row 'Random action': evaluate "
+                                         r"that row's runs together"):
+        main(["table1", str(a), str(b)])
