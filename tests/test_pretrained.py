@@ -11,6 +11,7 @@ import pytest
 import torch
 
 import spikingsoft.gym_env  # noqa: F401  (registers the id)
+from spikingsoft.controllers import method_settings
 from spikingsoft.gym_env import compose_config
 from spikingsoft.errors import ConfigError
 from spikingsoft.pretrained import PRETRAINED, load_policy, resolve, shipped
@@ -56,6 +57,7 @@ def test_unknown_policy_name_is_one_sentence():
 
 
 INDEX = PRETRAINED / "index.json"
+INDEX_MD = PRETRAINED / "INDEX.md"
 
 
 def test_every_shipped_policy_is_indexed_and_small():
@@ -75,6 +77,11 @@ def test_every_shipped_policy_is_indexed_and_small():
             assert f"snake.length={float(cfg['snake']['length'])}" in entry["command"].split(), (name, entry["command"])
         if cfg["ppo"].get("trainer") == "sb3":  # trained by another recipe than the default: the command says which
             assert "ppo=sb3" in entry["command"].split(), (name, entry["command"])
+        settings = method_settings(cfg["controller"])  # a method of its own (torque at ±50): index, table, command
+        assert entry.get("method_settings", {}) == settings, name
+        for k, v in settings.items():
+            assert f"controller.{k}={v:g}" in entry["command"].split(), (name, entry["command"])
+            assert f"| `{name}` | {entry['controller']} ({k}={v:g}) " in INDEX_MD.read_text(), name
 
 
 @pytest.mark.parametrize("name", shipped())
