@@ -1,8 +1,8 @@
 #!/bin/bash
 # A results study's trainings, one after another, each trained (or resumed), evaluated and collected:
 #
-#     nohup results/queue.sh results/table1/plan.txt > queue1.log 2>&1 &      # on 2 cores: start two of these
-#     nohup results/queue.sh results/table1/plan.txt > queue2.log 2>&1 &
+#     nohup results/queue.sh results/tables_plan.txt > queue1.log 2>&1 &      # on 2 cores: start two of these
+#     nohup results/queue.sh results/tables_plan.txt > queue2.log 2>&1 &
 #
 # Each line of the plan is `FOLDER NAME ARGS...` (a results folder, the run's name, train.py's overrides); blank
 # lines and lines starting with # are skipped. A worker takes the first run of the plan that is neither finished
