@@ -15,7 +15,7 @@ from omegaconf import DictConfig
 
 from .cli import unwritable
 from .config import build_task, device_of, set_threads, to_dict
-from .controllers import method_name, method_settings
+from .controllers import method_name, method_settings, settings_text
 from .errors import ConfigError
 from .paper import size_label
 from .settings import whole_number
@@ -126,8 +126,7 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
 
 
 def row_label(r: dict, by: str) -> str:
-    settings = r.get("method_settings", {})  # "Vanilla with PPO (torque_limit=50)", "Random action (torque_limit=50)"
-    variant = " (" + ", ".join(f"{k}={v:g}" for k, v in settings.items()) + ")" if settings else ""
+    variant = settings_text(r.get("method_settings", {}))  # "Vanilla with PPO (torque_limit=50)", "Random action (...)"
     if r["policy"] == "random":
         name = "Random action" + variant
         return name if by == "Algorithm" else f"{name} ({r['snake']})"

@@ -17,7 +17,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from .controllers import method_settings
+from .controllers import method_settings, settings_text
 from .errors import ConfigError
 from .training import checkpoint as ckpt_io
 
@@ -125,7 +125,7 @@ def write_index(index: dict) -> None:
              "| name | what | frames | success | game time (s) | total reward | command |", "|---|---|---|---|---|---|---|"]
     for k, e in sorted(index.items()):
         by = f", {e['trainer']}" if e.get("trainer", "train.py") != "train.py" else ""
-        settings = "".join(f" ({k2}={v:g})" for k2, v in e.get("method_settings", {}).items())
+        settings = settings_text(e.get("method_settings", {}))
         lines.append(f"| `{k}` | {e['controller']}{settings} {e['snake']} (L = {e['length']:g} m), seed {e['seed']}{by} | {e['frames']:.2e} | "
                      f"{e['success']:.1%} | {e['game_time']:.1f} | {e['total_reward']:.0f} | `{e['command']}` |")
     INDEX_MD.write_text("\n".join(lines) + "\n")

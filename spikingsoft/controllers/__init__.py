@@ -26,6 +26,11 @@ def method_settings(controller_cfg: dict) -> dict:
     return cls.method_settings(controller_cfg) if cls else {}
 
 
+def settings_text(settings: dict) -> str:
+    """A method's settings as table and index rows show them after its name: " (torque_limit=50)"; "" for none."""
+    return " (" + ", ".join(f"{k}={v:g}" for k, v in settings.items()) + ")" if settings else ""
+
+
 def method_name(controller_cfg: dict) -> str:
     """The short name of a controller configuration in run labels, file names and figure legends: the controller's
     name, followed by the value of each setting of `method_settings` ("dts", "torque", "torque50", "torque0.5")."""
@@ -33,4 +38,4 @@ def method_name(controller_cfg: dict) -> str:
 
 
 __all__ = ["CONTROLLERS", "CPGController", "Controller", "DTSController", "TorqueController", "make_controller",
-           "method_name", "method_settings"]
+           "method_name", "method_settings", "settings_text"]
