@@ -13,12 +13,17 @@ def metrics_file(tmp_path, rows, name="metrics.json"):
     return p
 
 
+def random_metrics(success, game_time=48.0, game_time_std=6.0, reward=-6000.0, reward_std=4000.0):
+    """One evaluation's metrics of random actions (one run: ± over episodes, no silence)."""
+    return {"success_rate": success, "game_time_mean": game_time, "game_time_std": game_time_std,
+            "total_reward_mean": reward, "total_reward_std": reward_std, "silence_rate": 0.0, "silence_rate_std": 0.0}
+
+
 def test_ours_stand_under_the_papers_rows(tmp_path):
     three_seeds = {"seeds": 3, "success_rate": 0.8, "success_rate_seed_std": 0.05, "game_time_mean": 20.0,
                    "game_time_mean_seed_std": 1.5, "total_reward_mean": -900.0, "total_reward_mean_seed_std": 50.0,
                    "silence_rate": 0.3, "silence_rate_seed_std": 0.02}
-    random = {"success_rate": 0.046, "game_time_mean": 48.1, "game_time_std": 8.0, "total_reward_mean": -9367.0,
-              "total_reward_std": 4000.0, "silence_rate": 0.0, "silence_rate_std": 0.0}
+    random = random_metrics(0.046, 48.1, 8.0, -9367.0)
     a = metrics_file(tmp_path, [{"row": "SpikingSoft controller with PPO", "metrics": three_seeds}])
     b = metrics_file(tmp_path, [{"row": "Random action", "metrics": random}], "random.json")
     md = compare("table1", [a, b]).splitlines()
@@ -91,8 +96,7 @@ def test_random_actions_at_another_bound_stand_under_the_random_row(tmp_path):
     r50 = {"policy": "random", "controller": "torque", "snake": "3x3", "method_settings": {"torque_limit": 50.0}}
     assert row_label(r50, "Algorithm") == "Random action (torque_limit=50)"
     assert row_label({**r50, "method_settings": {}}, "Algorithm") == "Random action"
-    metrics = {"success_rate": 0.001, "game_time_mean": 49.95, "game_time_std": 1.58, "total_reward_mean": -5047.0,
-               "total_reward_std": 164.66, "silence_rate": 0.0, "silence_rate_std": 0.0}
+    metrics = random_metrics(0.001, 49.95, 1.58, -5047.0, 164.66)
     a = metrics_file(tmp_path, [{"row": "Random action (torque_limit=50)", "metrics": metrics}], "r50.json")
     b = metrics_file(tmp_path, [{"row": "Random action", "metrics": {**metrics, "success_rate": 0.047}}], "r.json")
     md = compare("table1", [a, b]).splitlines()
@@ -104,8 +108,7 @@ def test_random_actions_at_another_bound_stand_under_the_random_row(tmp_path):
 def test_a_row_in_two_evaluations_is_one_sentence(tmp_path):
     """Two metrics.json files that both hold a row would hide one of them (a row averages its seeds within one
     evaluation): refused, naming both files and the row."""
-    metrics = {"success_rate": 0.05, "game_time_mean": 48.0, "game_time_std": 6.0, "total_reward_mean": -6000.0,
-               "total_reward_std": 4000.0, "silence_rate": 0.0, "silence_rate_std": 0.0}
+    metrics = random_metrics(0.05)
     a = metrics_file(tmp_path, [{"row": "Random action", "metrics": metrics}], "a.json")
     b = metrics_file(tmp_path, [{"row": "Random action", "metrics": metrics}], "b.json")
     with pytest.raises(SystemExit, match=r"^error: .*a\.json and .*b\.json both hold the row 'Random action': evaluate "
