@@ -191,15 +191,28 @@ def recheck(name: str) -> dict:
 
 if __name__ == "__main__":
     import argparse
+    import json
 
-    ap = argparse.ArgumentParser(prog="python -m spikingsoft.pretrained",
-                                 description="Ship a trained run as pretrained/NAME and update the index.")
-    ap.add_argument("name")
-    ap.add_argument("run", help="the run folder or checkpoint.pt")
-    ap.add_argument("evaluation", help="the metrics.json of its 1000-episode evaluation")
-    ap.add_argument("--command", required=True, help="the command that trained it")
+    ap = argparse.ArgumentParser(
+        prog="python -m spikingsoft.pretrained",
+        description="Ship a trained run as pretrained/NAME and update the index (NAME RUN EVALUATION --command ...), "
+                    "or play shipped policies' 8-episode checks again after a change of the kernel's arithmetic "
+                    "(--recheck NAME ...).")
+    ap.add_argument("name", nargs="+", help="the policy's name (with --recheck: one or more shipped names)")
+    ap.add_argument("--recheck", action="store_true", help="play the named shipped policies' checks again")
+    ap.add_argument("--command", help="the command that trained the run (to ship one)")
     a = ap.parse_args()
     try:
-        print(add(a.name, a.run, a.evaluation, a.command))
+        if a.recheck:
+            shipped = json.loads(INDEX_JSON.read_text()) if INDEX_JSON.exists() else {}
+            for name in a.name:
+                if name not in shipped:
+                    raise ConfigError(f"{name!r} is not a shipped policy; shipped: {', '.join(sorted(shipped))}")
+                print(name, recheck(name))
+        else:
+            if len(a.name) != 3 or not a.command:
+                ap.error("to ship a run: NAME RUN EVALUATION --command COMMAND (RUN: the run folder or "
+                         "checkpoint.pt; EVALUATION: the metrics.json of its 1000-episode evaluation)")
+            print(add(*a.name, a.command))
     except ConfigError as e:  # a user's mistake: its sentence, no traceback
         raise SystemExit(f"error: {e}") from None

@@ -1,5 +1,5 @@
-"""Replaying committed episodes: whether they were played with today's arithmetic, and how far two success counts
-may lie apart when they were not (tests/test_results.py, tests/test_pretrained.py)."""
+"""Replaying committed episodes: whether they were played with today's arithmetic, and how far a replay's success
+count may lie from the committed success rate when they were not (tests/test_results.py)."""
 
 UNRECORDED = "fused-1"  # the arithmetic of the evaluations written before evaluate.py recorded it (fused.build)
 
@@ -10,10 +10,12 @@ def same_arithmetic(entry: dict, physics: str) -> bool:
     return entry.get("physics", UNRECORDED) == physics
 
 
-def within_noise(got: int, want: int, n: int) -> bool:
-    """Two success counts of n episodes played with different round-off: on the chaotic rod the episodes are all but
-    independent draws (measured at arithmetic 2 against 1: 39-53 of 64 dts outcomes agree), so the counts may
-    differ by the binomial noise of both, here 3.5 standard deviations at their pooled rate (the largest difference
-    measured, 37 against 50 of 64, is 2.5)."""
-    p = min(max((got + want) / (2 * n), 1 / n), 1 - 1 / n)
-    return abs(got - want) <= 3.5 * (2 * n * p * (1 - p)) ** 0.5 + 1
+def within_noise(got: int, n: int, rate: float) -> bool:
+    """Whether `got` successes of n episodes, replayed with a different round-off, are a draw at `rate`, the success
+    rate the committed evaluation measured on its 1000 episodes. On the chaotic rod a replay's episodes are all but
+    new draws (measured at arithmetic 2 against 1: 39-53 of 64 dts outcomes agree), so the count may lie 3.5
+    binomial standard deviations (plus one episode) from n·rate. Over the 28 committed runs evaluated under
+    arithmetic 1 (replayed under 2 on 2026-12-20) the largest misses were 51 of 64 at a rate of 59.9% (+3.2
+    standard deviations, +2.9 after the one episode) and 37 of 64 at 73.2% (-2.8)."""
+    p = min(max(rate, 1 / n), 1 - 1 / n)
+    return abs(got - n * rate) <= 3.5 * (n * p * (1 - p)) ** 0.5 + 1

@@ -18,7 +18,7 @@ from spikingsoft.pretrained import PRETRAINED, load_policy, resolve, shipped
 from spikingsoft.training import checkpoint as ckpt_io
 from spikingsoft.training.ppo import Trainer
 
-from replay import same_arithmetic, within_noise
+from replay import UNRECORDED, same_arithmetic
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -103,10 +103,11 @@ def test_shipped_policy_evaluates_like_its_index_says(name, tmp_path):
     # vanilla torque policy's trajectories follow the CPU's vector ISA much further (tests/test_results.py: 6-14 of
     # 64 outcomes differ between AVX2 and AVX-512), so it is allowed two flips of 8
     slack = 2 if entry["controller"] == "torque" else 1
-    if same_arithmetic(entry, run["physics"]):
-        assert sum(a == b for a, b in zip(got, entry["first_episodes"])) >= n - slack, (got, entry["first_episodes"])
-    else:  # shipped before a round-off change of the kernel (fused.build.ARITHMETIC): the statistics only
-        assert within_noise(sum(got), sum(entry["first_episodes"]), n), (got, entry["first_episodes"])
+    # 8 episodes under another arithmetic would be new draws, which no bound on 8 can tell from a broken policy
+    assert same_arithmetic(entry, run["physics"]), (
+        f"pretrained/{name} was checked under {entry.get('physics', UNRECORDED)}, the kernel is now "
+        f"{run['physics']}: run `python -m spikingsoft.pretrained --recheck {name}` and commit the index")
+    assert sum(a == b for a, b in zip(got, entry["first_episodes"])) >= n - slack, (got, entry["first_episodes"])
     assert m["episodes"] == n
 
 
@@ -153,3 +154,10 @@ def test_shipping_refuses_the_evaluation_of_another_checkpoint(tmp_path):
     assert r.stderr.strip() == (f"error: {ev} is the evaluation of a checkpoint at 123 frames, not of "
                                 f"pretrained/dts_3x3/checkpoint.pt ({frames} frames).")
     assert not (ROOT / "pretrained" / "x").exists()
+
+
+def test_recheck_of_a_name_not_shipped_is_one_sentence():
+    shipped = ", ".join(sorted(json.loads(INDEX.read_text())))
+    r = subprocess.run([sys.executable, "-m", "spikingsoft.pretrained", "--recheck", "dts_9x9"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1 and r.stderr.strip() == f"error: 'dts_9x9' is not a shipped policy; shipped: {shipped}"

@@ -25,7 +25,7 @@ EPISODES, EVAL_SEED, LIMIT = 64, 2024, 50.0  # the protocol's targets and time l
 # with game times within 0.5 s for dts and cpg (whose spikes and oscillators absorb round-off), but only 50-58
 # outcomes for vanilla torque, with game times seconds apart and success rates 0-6 points off. So torque runs are
 # held to the statistics. All of this under the kernel arithmetic that played the committed episodes; under another
-# (fused.build.ARITHMETIC), every run is held to its success count (replay.within_noise).
+# (fused.build.ARITHMETIC), every run is held to its committed success rate (replay.within_noise).
 RUNS = sorted(p.parent for p in ROOT.glob("results/table*/**/runs/*/checkpoint.pt"))
 
 
@@ -38,11 +38,13 @@ def committed_episodes(run: Path) -> tuple[dict, list[dict]]:
 
 
 def test_success_counts_within_noise_tell_round_off_from_a_broken_replay():
-    """The bound for replays under other arithmetic: the largest difference measured between arithmetic 1 and 2
-    (dts 1x3: 37 against 50 successes of 64) passes; a policy that no longer reaches its targets does not."""
-    assert within_noise(37, 50, 64) and within_noise(50, 37, 64) and within_noise(1, 2, 64)
-    assert not within_noise(0, 50, 64) and not within_noise(50, 0, 64) and not within_noise(20, 50, 64)
-    assert not within_noise(60, 30, 64) and not within_noise(30, 60, 64)
+    """The bound for replays under other arithmetic (3.5 binomial standard deviations + 1 episode around 64 x the
+    committed rate): the largest misses measured between arithmetic 1 and 2 pass; a policy that lost a third of its
+    successes, or all of them, does not."""
+    assert within_noise(51, 64, 0.599) and within_noise(37, 64, 0.732) and within_noise(2, 64, 0.029)
+    assert within_noise(40, 64, 0.8) and not within_noise(38, 64, 0.8)  # 51.2 ± (3.5 x 3.2 + 1) = 51.2 ± 12.2
+    assert not within_noise(34, 64, 0.8) and not within_noise(0, 64, 0.5) and not within_noise(64, 64, 0.5)
+    assert not within_noise(10, 64, 0.02)  # a policy that succeeds where it never did is broken too
 
 
 def test_the_tables_have_runs():
@@ -72,7 +74,7 @@ def test_committed_run_replays_its_evaluation(run):
     timed = sum(a == b and (not a or abs(t - u) <= 0.5) for a, b, t, u in zip(got, want, eps.game_time.tolist(), times))
     detail = (got, want, eps.game_time.tolist(), times)
     if not same_arithmetic(entry, task.physics):  # evaluated before a round-off change of the kernel: the statistics only
-        assert within_noise(sum(got), sum(want), EPISODES), detail
+        assert within_noise(sum(got), EPISODES, entry["metrics"]["success_rate"]), detail
     elif cfg["controller"]["name"] == "torque":
         assert outcomes >= 0.75 * EPISODES, detail
         assert abs(sum(got) - sum(want)) <= 0.1 * EPISODES, detail
