@@ -318,8 +318,11 @@ def figure4_main(argv: list[str]) -> None:
             print(f"wrote {_draw_curves(curves, out / f'figure4_{by}.png', by, args.smooth)}")
             wrote += 1
         if not wrote:
+            kinds = " or ".join(f"{GROUPINGS[by][1]} {GROUPINGS[by][2]}"
+                                for by in (("method", "size") if args.by == "both" else (args.by,)))
             raise ConfigError(f"none of the {len(runs)} runs under {', '.join(map(repr, args.runs))} gives a "
-                              "Fig. 4 curve.")
+                              f"Fig. 4 curve: a curve needs {kinds} runs that logged episode_reward (a finished "
+                              "episode).")
     except ConfigError as e:
         raise SystemExit(f"error: {e}") from None
 

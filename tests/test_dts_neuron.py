@@ -132,9 +132,22 @@ def test_figure2_limit_cycle(case, amp_tol, period_tol):
 
 
 def test_figure2_example_matches_simulator():
+    """Fig. 2 c's trajectories are its six cars, each stepped on its own: the neuron (dts_step) reads x, then
+    semi-implicit Euler of m·a = -k x - d v + C_t o, written out here one scalar step at a time."""
     x, v, starts = figure2_example("c", seconds=0.5)
     assert x.shape == v.shape == (501, len(FIG2_INITIAL_STATES["c"]))
-    assert torch.equal(x[0], starts[:, 0]) and torch.equal(v[0], starts[:, 1])
+    s, (u_n, u_p) = FIG2, FIG2_CASES["c"]
+    for k, (x0, v0) in enumerate(FIG2_INITIAL_STATES["c"]):
+        xk, vk = torch.tensor(x0, dtype=torch.float64), torch.tensor(v0, dtype=torch.float64)
+        u, o = torch.zeros((), dtype=torch.float64), torch.zeros((), dtype=torch.float64)
+        want = [float(xk)]
+        for _ in range(500):
+            u, o = dts_step(u, o, xk, u_n, u_p, s.c_q, s.dt / s.tau)
+            vk = vk + s.dt * (s.c_t * o - s.k * xk - s.d * vk) / s.m
+            xk = xk + s.dt * vk
+            want.append(float(xk))
+        torch.testing.assert_close(x[:, k], torch.tensor(want, dtype=torch.float64), rtol=1e-12, atol=1e-12)
+    assert (x[:, 0] != x[0, 0]).any()  # the car at rest near the centre moves: the neuron drives it
 
 
 def test_simulate_schedule_against_batched_inputs():

@@ -152,15 +152,16 @@ def test_targets_fill_the_disk():
 
 
 def test_seeded_runs_reproduce_exactly():
-    def run():
+    def run(seed=7):
         env = build_env(cfg(num_envs=2, control_hz=20.0))
-        env.set_seed(7)
+        env.set_seed(seed)
         torch.manual_seed(3)
         return env.rollout(3, break_when_any_done=False)
 
-    a, b = run(), run()
+    a, b, c = run(), run(), run(seed=8)
     assert torch.equal(a["next", "observation"], b["next", "observation"])
     assert torch.equal(a["target"], b["target"])
+    assert not torch.equal(a["target"], c["target"])  # the seed is what picks the targets
 
 
 @pytest.mark.parametrize("controller", ["dts", "torque", "cpg"])
@@ -186,9 +187,13 @@ def test_env_partial_reset_through_mask():
 
 
 def test_nan_action_does_not_reach_the_physics():
-    task = build_task(cfg("torque", num_envs=2, control_hz=20.0))
-    r = task.step(torch.tensor([[float("nan")] * 3, [0.05, 0.05, 0.05]], dtype=torch.float64))
+    """A NaN action plays as no torque (its snake steps as with a zero action) and leaves its batch-mate alone."""
+    actions = torch.tensor([[float("nan")] * 3, [0.05, 0.05, 0.05]], dtype=torch.float64)
+    r = build_task(cfg("torque", num_envs=2, control_hz=20.0)).step(actions)
+    zero = build_task(cfg("torque", num_envs=2, control_hz=20.0)).step(torch.zeros_like(actions))
     assert torch.isfinite(r.obs).all() and not r.terminated.any()
+    assert torch.equal(r.obs[0], zero.obs[0]) and torch.equal(r.reward[0], zero.reward[0])
+    assert not torch.equal(r.obs[1], zero.obs[1])  # the second snake's torques did act
 
 
 @pytest.mark.parametrize(

@@ -1,6 +1,7 @@
 """Evaluation metrics, tables, the evaluate.py command and the Rerun recordings it writes."""
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -150,9 +151,11 @@ def test_evaluate_checkpoint_writes_table_metrics_and_recording(trained_run, tmp
     for ch in store.stream().to_chunks():
         if not ch.is_static:
             counts[ch.entity_path] = counts.get(ch.entity_path, 0) + ch.num_rows
-    # 0.3 s at 20 Hz = 6 steps of 50 substeps unless it ended earlier: substeps and steps must agree
+    # 0.3 s at 20 Hz = 6 steps of 50 substeps unless the episode ended earlier (its game time, in the episodes CSV)
     steps = counts["/signals/reward"]
-    assert 1 <= steps <= 6
+    header = rows[0].split(",")
+    first = dict(zip(header, rows[1].split(",")))
+    assert steps == math.ceil(round(float(first["game_time"]) / 0.05, 6))
     assert counts["/signals/membrane"] == steps * 5 == counts["/signals/torque"]  # record_signals_every = 10
     assert counts["/world/snake/body"] == steps * 5  # record_every = 10 substeps
 

@@ -137,9 +137,16 @@ def test_cli_refuses_a_folder_without_runs_in_one_sentence(tmp_path):
 
 
 def test_cli_refuses_runs_without_any_curve(runs, tmp_path):
+    """A cpg run that never finished an episode: no panel can be drawn, and the sentence says what a curve needs."""
+    given = runs / "4_cpg_3x3_seed0"
     with pytest.raises(SystemExit) as e:
-        main(["figure4", str(runs / "4_cpg_3x3_seed0"), "--out", str(tmp_path / "figs")])
-    assert isinstance(e.value.code, str) and e.value.code.startswith("error: ")
+        main(["figure4", str(given), "--out", str(tmp_path / "figs")])
+    assert e.value.code == (f"error: none of the 1 runs under {str(given)!r} gives a Fig. 4 curve: a curve needs "
+                            "snake 3x3 or controller dts runs that logged episode_reward (a finished episode).")
+    with pytest.raises(SystemExit) as e:
+        main(["figure4", str(given), "--by", "size", "--out", str(tmp_path / "figs")])
+    assert e.value.code.endswith("a curve needs controller dts runs that logged episode_reward (a finished episode).")
+    assert not (tmp_path / "figs").exists()
 
 
 def test_dts_figures_cli_unchanged(tmp_path):

@@ -103,7 +103,7 @@ def test_single_env_passes_gymnasiums_checker():
         obs, rew, term, trunc, info = env.step(env.action_space.sample())
         assert isinstance(rew, float) and isinstance(info["head_distance"], float)
         steps, done = steps + 1, term or trunc
-    assert steps <= 2 and (term or trunc)  # 1 s at 2 Hz
+    assert steps == 2 and trunc and not term  # 1 s at 2 Hz; random actions do not reach a target in 1 s
 
 
 def test_single_env_matches_the_vector_env():

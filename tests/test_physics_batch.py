@@ -130,5 +130,8 @@ def test_float32_stable_over_an_episode_and_close_to_float64():
 
 
 def test_square_wave_shape():
-    t = square_wave_torques(0.1, torch.zeros(2, dtype=torch.float64), 3)
-    assert t.shape == (3, 2) and set(t.abs().flatten().tolist()) == {0.1}
+    """0.1·sign(sin(2π f t − 2π s/m + φ)) by hand at t = 0.1 s, f = 1 Hz, m = 3: the arguments 0.63, −1.47 and −3.56
+    rad give +, −, +; a phase of π flips every sign."""
+    t = square_wave_torques(0.1, torch.tensor([0.0, math.pi], dtype=torch.float64), 3)
+    assert t.shape == (3, 2)
+    assert t[:, 0].tolist() == [0.1, -0.1, 0.1] and t[:, 1].tolist() == [-0.1, 0.1, -0.1]

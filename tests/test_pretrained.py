@@ -30,22 +30,31 @@ def smoke_run(tmp_path_factory):
            "ppo": {"total_frames": 16, "steps_per_env": 4, "time_limit": 1.0, "epochs": 1, "minibatch_size": 8,
                    "obs_norm": "whiten"},
            "num_envs": 4, "dtype": "float32", "seed": 0}
-    Trainer(cfg, d).train(progress=False)
-    return d
+    trainer = Trainer(cfg, d)
+    trainer.train(progress=False)
+    return d, trainer
 
 
 def test_loaded_policy_drives_the_gym_adapter(smoke_run):
-    policy = load_policy(smoke_run)
+    """A run's checkpoint, loaded as a policy, acts as the trained actor did (its whitening statistics and weights
+    came through), on numpy and on torch observations alike."""
+    from spikingsoft.evaluation import actor_policy
+
+    run, trainer = smoke_run
+    policy = load_policy(run)
     envs = gym.make_vec("SpikingSoft/Snake-v0", num_envs=3, env_params={"control_hz": 20.0, "time_limit": 0.2})
     obs, _ = envs.reset(seed=0)
     a = policy(obs)
     assert isinstance(a, np.ndarray) and a.shape == (3, 6) and a.dtype == np.float32
     assert envs.action_space.contains(a)
-    np.testing.assert_array_equal(a, policy(obs))  # deterministic
+    trained = actor_policy(trainer.actor)(torch.as_tensor(obs))
+    np.testing.assert_array_equal(a, trained.numpy())
+    assert not np.allclose(a, a[:1])  # the observations, not only the biases, reach the action
     obs, rew, term, trunc, info = envs.step(a)
     assert rew.shape == (3,)
     t = policy(torch.as_tensor(obs))
     assert isinstance(t, torch.Tensor) and t.shape == (3, 6)
+    np.testing.assert_array_equal(t.numpy(), policy(obs))
     with pytest.raises(ValueError, match=r"observations must be \(batch, 23\)"):
         policy(obs[:, :5])
 

@@ -70,11 +70,34 @@ def entity_rows(store, entity):
     return np.asarray(times)[order], [values[i] for i in order]
 
 
-def test_episode_trace_shape_matches_the_synthetic_one():
-    ep = synthetic_episode()
-    assert ep["node_positions"].shape == (5000, NODES, 3) and ep["node_positions"].dtype == np.float32
-    assert ep["body_time"].shape == ep["substep_time"].shape == (5000,) and ep["body_time"][-1] == pytest.approx(50)
-    assert ep["membrane"].shape == ep["torque"].shape == (5000, SEGMENTS) and ep["step_time"].shape == (100,)
+@pytest.mark.parametrize("controller", ["dts", "cpg"])
+def test_synthetic_episode_has_the_keys_shapes_and_dtypes_of_a_played_one(controller):
+    """The synthetic episodes these tests record stand for what evaluate.py records: a real 1 s episode of the 3x3
+    snake (a random policy, the target out of reach, traced as evaluate.py's defaults do) has the same keys, and
+    every array the same shape and dtype."""
+    import torch
+
+    from spikingsoft.config import build_task
+    from spikingsoft.evaluation import random_policy, run_episodes
+
+    cfg = {"controller": {"name": controller}, "snake": {"segments": 3, "nodes": 3}, "env": {"time_limit": 1.0},
+           "dtype": "float32", "device": "cpu"}
+    task = build_task(cfg, num_envs=1, seed=0)
+    traces = []
+    run_episodes(task, random_policy(task, 0), torch.tensor([[8.0], [3.0]], dtype=torch.float64), record=1,
+                 on_record=lambda i, ep: traces.append(ep), trace_every=10, signal_every=10)
+    (played,) = traces
+    synthetic = synthetic_episode(seconds=1.0, controller=controller)
+    assert sorted(played) == sorted(synthetic)
+    for k, v in played.items():
+        w = synthetic[k]
+        if isinstance(v, np.ndarray):
+            assert (v.shape, v.dtype) == (w.shape, w.dtype), k
+            if k.endswith("time"):
+                np.testing.assert_allclose(v, w, rtol=0, atol=1e-12, err_msg=k)
+        else:
+            assert type(v) is type(w), k
+    assert played["node_positions"].shape == (100, NODES, 3) and played["step_time"].tolist() == [0.5, 1.0]
 
 
 def test_fifty_second_episode_is_small_and_verifies_quickly(tmp_path):

@@ -62,16 +62,32 @@ def test_seed_picks_the_targets():
 
 
 def test_monitor_and_normalize_wrappers():
-    env = VecNormalize(VecMonitor(SnakeVecEnv(4, controller="dts", env_params=SHORT)), gamma=0.99)
+    """Under VecMonitor and VecNormalize: episodes of 3 steps end together, and the terminal observation the adapter
+    hands up is the episode's last one (not the restart's), normalised like the others."""
+    inner = SnakeVecEnv(4, controller="dts", env_params=SHORT)
+    raw_terminal = []
+    step_wait = inner.step_wait
+
+    def capture():
+        out = step_wait()
+        raw_terminal.append([i["terminal_observation"].copy() for i in out[3] if "terminal_observation" in i])
+        return out
+
+    inner.step_wait = capture
+    env = VecNormalize(VecMonitor(inner), gamma=0.99)
     env.reset()
     ends = []
     for k in range(7):
         obs, rew, dones, infos = env.step(np.stack([env.action_space.sample() for _ in range(4)]))
-        assert np.isfinite(obs).all() and np.isfinite(rew).all() and np.abs(obs).max() <= 10
+        assert np.isfinite(obs).all() and np.isfinite(rew).all()
         if dones.any():
             ends.append(k)
             assert all(i["episode"]["l"] == 3 for i in infos)
-            assert np.abs(infos[0]["terminal_observation"]).max() <= 10  # normalised like obs
+            restart = env.get_original_obs()
+            for j, info in enumerate(infos):
+                np.testing.assert_allclose(info["terminal_observation"], env.normalize_obs(raw_terminal[-1][j]),
+                                           rtol=1e-6)
+                assert not np.allclose(raw_terminal[-1][j], restart[j])  # the snake had moved; the restart is new
     assert ends == [2, 5]  # same-step autoreset: no restart step between episodes
 
 

@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -50,9 +51,13 @@ def test_run_folder_checkpoint_logs_snapshots_and_resume(tmp_path):
     assert s["lr"][0][1] == pytest.approx(3e-4)
     # the exported policy plays in our evaluation
     task = build_task({**tiny_cfg(), "num_envs": 2})
-    act = checkpoint_policy(task, ck)(task.reset())
+    raw = task.reset()
+    act = checkpoint_policy(task, ck)(raw)
+    t.env.training = False
+    want, _ = t.model.predict(t.env.normalize_obs(raw.numpy()), deterministic=True)
     lo, hi = task.controller.action_bounds
-    assert act.shape == (2, 6) and ((act >= lo) & (act <= hi)).all()
+    assert act.shape == (2, 6)
+    np.testing.assert_allclose(act.numpy(), np.clip(want, lo, hi), atol=1e-5)  # SB3's own clipped action
     # resume: SB3's model continues from its frames, the curves stay single-valued
     cfg = ck["config"]
     cfg["ppo"]["total_frames"] = 60
@@ -73,8 +78,6 @@ def test_log_std_init_sets_the_gaussians_initial_std_and_is_exported(tmp_path):
 
 
 def test_gsde_trains_exports_its_mean_and_refuses_sampled_play(tmp_path):
-    import numpy as np
-
     t = make_trainer(tiny_cfg(total=12, use_sde=True, sde_sample_freq=2, log_std_init=-1.5), tmp_path)
     assert (t.model.use_sde, t.model.sde_sample_freq) == (True, 2)
     assert t.model.policy.log_std.shape == (64, 6)  # the noise matrix over the 64 last hidden features

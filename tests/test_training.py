@@ -37,7 +37,8 @@ def test_smoke_run_writes_checkpoint_and_logs(tmp_path):
     assert ck["identity"] == {"controller": "dts", "snake": "3x3", "obs_dim": 23, "action_dim": 6}
     s = read_scalars(tmp_path)
     assert [i for i, _ in s["frames"]] == [1, 2, 3]
-    assert "episode_reward" in s and all(v <= 0 or v < 300 for _, v in s["episode_reward"])
+    # 0.4 s episodes of a random policy never come near a target: every reward term is a penalty
+    assert "episode_reward" in s and all(v < 0 for _, v in s["episode_reward"])
     from spikingsoft.training.logs import plot_curves
 
     png = plot_curves(tmp_path)
@@ -55,6 +56,46 @@ def test_snapshots_are_kept_at_their_frame_marks_and_whitening_trains(tmp_path):
     assert snap["frames"] == 16 and "W" in {k.split(".")[-1] for k in snap["actor"]}
     s = read_scalars(tmp_path)
     assert "kl_approx" in s and "lr" in s
+
+
+def test_kl_schedule_divides_or_multiplies_the_rate_by_1_5_within_its_bounds(tmp_path):
+    """rsl_rl's rule, by hand: above 2·desired_kl the rate falls by 1.5 (not below lr_min), below desired_kl/2 it
+    rises by 1.5 (not above lr_max), in between (and at a KL of exactly 0) it stays."""
+    cfg = tiny_cfg()
+    cfg["ppo"].update(lr_schedule="kl", lr=3e-3, desired_kl=0.01, lr_min=1e-3, lr_max=4e-3)
+    t = Trainer(cfg, tmp_path)
+    lr = lambda: t.optim.param_groups[0]["lr"]  # noqa: E731
+    for kl, before, after in [(0.03, 3e-3, 2e-3), (0.03, 2e-3, 1e-3 * 4 / 3), (0.03, 1e-3 * 4 / 3, 1e-3),
+                              (0.03, 1e-3, 1e-3), (0.004, 1e-3, 1.5e-3), (0.004, 3e-3, 4e-3), (0.004, 4e-3, 4e-3),
+                              (0.015, 2e-3, 2e-3), (0.005, 2e-3, 2e-3), (0.0, 2e-3, 2e-3)]:
+        t._set_lr(before)
+        t._adapt_lr(kl)
+        assert lr() == pytest.approx(after), (kl, before)
+
+
+@pytest.mark.parametrize("mode", ["diag", "whiten"])
+def test_observation_norm_learns_the_batches_statistics_and_whitens_them(mode):
+    """Two batches of correlated observations (a shared 4 m offset, small differences, as the snake's coordinates):
+    the running mean and variance are the pooled ones, and `whiten` turns the data's covariance into the identity
+    (`diag` only its diagonal)."""
+    from spikingsoft.training.networks import RunningNorm
+
+    g = torch.Generator().manual_seed(0)
+    shared = 4.0 * torch.randn(5000, 1, generator=g, dtype=torch.float64)
+    x = shared + 0.1 * torch.randn(5000, 3, generator=g, dtype=torch.float64) @ torch.tensor(
+        [[1.0, 0.5, 0.0], [0.0, 1.0, 0.3], [0.0, 0.0, 1.0]], dtype=torch.float64)
+    norm = RunningNorm(3, mode=mode, clip=1e9, whiten_eps=0.0).double()
+    norm.update(x[:1200])
+    norm.update(x[1200:])
+    torch.testing.assert_close(norm.mean, x.mean(0))
+    torch.testing.assert_close(norm.var, x.var(0, unbiased=False))
+    y = norm(x)
+    cov = torch.cov(y.T, correction=0)
+    if mode == "whiten":
+        torch.testing.assert_close(cov, torch.eye(3, dtype=torch.float64), atol=1e-5, rtol=0)  # eps 1e-8 on λ ~ 1e-2
+    else:
+        torch.testing.assert_close(cov.diagonal(), torch.ones(3, dtype=torch.float64), atol=1e-6, rtol=0)
+        assert cov[0, 1] > 0.99  # the shared offset is left in: the features stay correlated
 
 
 def test_linear_lr_schedule_anneals_with_frames(tmp_path):
@@ -94,10 +135,13 @@ def test_normaliser_statistics_are_saved_with_the_policy(tmp_path):
     ck = ckpt_io.load(tmp_path)
     keys = [k for k in ck["actor"] if k.endswith(("mean", "var", "count"))]
     assert len(keys) == 3
-    count = [v for k, v in ck["actor"].items() if k.endswith("count")][0]
-    assert int(count) == 16
-    mean = [v for k, v in ck["actor"].items() if k.endswith("mean")][0]
-    assert mean.abs().sum() > 0
+    saved = {k.rsplit(".", 1)[1]: v for k, v in ck["actor"].items() if k.endswith(("mean", "var", "count"))}
+    assert int(saved["count"]) == 16  # 4 snakes x 4 steps, learnt once after the rollout
+    for k in ("mean", "var", "count"):
+        assert torch.equal(saved[k], getattr(t.norm, k)), k
+    # observations are target - node coordinates: x for the 10 nodes, then y; a snake starts straight along -x
+    # from the origin (nodes 2/3 m apart), so over the first 0.4 s the x entries' mean grows from node to node
+    assert (saved["mean"][1:10] - saved["mean"][:9] > 0.3).all() and (saved["var"][:20] > 0).all()
 
 
 def test_unreadable_and_foreign_checkpoints_are_refused(tmp_path):
