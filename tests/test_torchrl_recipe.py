@@ -147,21 +147,6 @@ def test_default_recipe_is_torchrl_and_the_dataclass_is_the_config():
     assert (old.distribution, old.reward_norm, old.lr, old.minibatch_size) == ("tanh_normal", "scale", 1e-3, 512)
 
 
-@pytest.mark.parametrize("patch, needle", [
-    ({"distribution": "beta"}, "ppo.distribution='beta' is not valid; accepted: gaussian, tanh_normal."),
-    ({"reward_norm": "none"}, "ppo.reward_norm='none' is not valid; accepted: return, scale."),
-    ({"init": "xavier"}, "ppo.init='xavier' is not valid; accepted: orthogonal, default."),
-    ({"log_std_init": 7}, "ppo.log_std_init=7 is not valid: it must be a number in [-5, 5]"),
-    ({"adam_eps": 0}, "ppo.adam_eps=0 is not valid: it must be positive."),
-    ({"obs_norm_update": "episode"}, "ppo.obs_norm_update='episode' is not valid; accepted: rollout, step."),
-    ({"reward_norm_update": "episode"}, "ppo.reward_norm_update='episode' is not valid; accepted: rollout, step."),
-])
-def test_recipe_errors_are_one_sentence(patch, needle):
-    with pytest.raises(ConfigError) as e:
-        PPOConfig.from_dict(patch)
-    assert needle in str(e.value)
-
-
 def test_ppo_sb3_without_stable_baselines3_says_how_to_install(tmp_path, monkeypatch):
     import importlib.util
 

@@ -164,7 +164,14 @@ def test_unreadable_and_foreign_checkpoints_are_refused(tmp_path):
      ({"entropy_coeff": -1}, "ppo.entropy_coeff=-1 is not valid: it must be >= 0."),
      ({"lmbda": 2}, "ppo.lmbda=2 is not valid: it must lie in [0, 1]."),
      ({"hidden": [64, "a"]}, "ppo.hidden=[64, 'a'] is not valid: it must be a list of whole numbers."),
-     ({"epochs": 0}, "ppo.epochs=0 is not valid: it must be a whole number >= 1.")],
+     ({"epochs": 0}, "ppo.epochs=0 is not valid: it must be a whole number >= 1."),
+     ({"distribution": "beta"}, "ppo.distribution='beta' is not valid; accepted: gaussian, tanh_normal."),
+     ({"reward_norm": "none"}, "ppo.reward_norm='none' is not valid; accepted: return, scale."),
+     ({"init": "xavier"}, "ppo.init='xavier' is not valid; accepted: orthogonal, default."),
+     ({"log_std_init": 7}, "ppo.log_std_init=7 is not valid: it must be a number in [-5, 5]"),
+     ({"adam_eps": 0}, "ppo.adam_eps=0 is not valid: it must be positive."),
+     ({"obs_norm_update": "episode"}, "ppo.obs_norm_update='episode' is not valid; accepted: rollout, step."),
+     ({"reward_norm_update": "episode"}, "ppo.reward_norm_update='episode' is not valid; accepted: rollout, step.")],
 )
 def test_ppo_config_errors_are_one_sentence(patch, needle):
     from spikingsoft.training.ppo import PPOConfig
