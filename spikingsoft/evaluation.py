@@ -1,6 +1,6 @@
 """Evaluation with the paper's metrics (Section III), in batches of episodes on fixed targets.
 
-Per episode (DESIGN.md):
+Per episode (README, "Where the paper is vague"):
 - success: the head touched the target (l < 0.25) within the time limit (50 s);
 - game time: the time of the first touch, or the limit;
 - total reward: the sum of the per-step rewards over the episode;

@@ -12,6 +12,7 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize  # noqa: E
 from snake_shapes import straight  # noqa: E402
 from spikingsoft.config import build_task  # noqa: E402
 from spikingsoft.evaluation import checkpoint_policy, evaluation_targets, run_episodes  # noqa: E402
+from spikingsoft.gym_env import task_config  # noqa: E402
 from spikingsoft.sb3 import SnakeVecEnv  # noqa: E402
 from spikingsoft.sb3.policy import export_checkpoint  # noqa: E402
 from spikingsoft.training import checkpoint as ckpt_io  # noqa: E402
@@ -95,10 +96,14 @@ def test_exported_policy_acts_as_sb3_predicts(tmp_path):
     env = VecNormalize(VecMonitor(SnakeVecEnv(8, controller="dts", env_params=SHORT)))
     model = PPO("MlpPolicy", env, n_steps=8, batch_size=32, n_epochs=2, seed=0, device="cpu")
     model.learn(64)
-    cfg = {"controller": {"name": "dts"}, "snake": {"segments": 3, "nodes": 3}, "env": SHORT, "seed": 0}
+    cfg = task_config(8, "dts", "3x3", env_params=SHORT)  # the config SnakeVecEnv built its task from
     path = export_checkpoint(model, env, cfg, tmp_path / "checkpoint.pt", model.num_timesteps)
     ck = ckpt_io.load(path)
     assert ck["policy_format"] == "sb3" and ck["identity"] == {"controller": "dts", "snake": "3x3"}
+    # evaluate.py rebuilds the snake it was trained on (3x3, L = 6), not a default one
+    from spikingsoft.config import build_task
+
+    assert build_task(ck["config"]).snake.cfg == env.venv.unwrapped.task.snake.cfg
     raw = env.venv.reset()
     env.training = False
     want, _ = model.predict(env.normalize_obs(raw), deterministic=True)

@@ -1,4 +1,4 @@
-# The snake's physical constants, shared by every size (SI units); see DESIGN.md for the reasons.
+# The snake's physical constants, shared by every size (SI units); README "Where the paper is vague" gives the reasons.
 # Not a size of its own: pick a size (snake=3x3) and override these as snake.length=4.5 etc.
 length: 3.0             # body length L, m (the paper does not give it); every size sets its own: 2 m per segment
 radius: 0.25

@@ -1,9 +1,9 @@
 """Vanilla RL: the action is the segment torque itself, Γ_s in [-torque_limit, torque_limit].
 
 The paper's literal range is [-50, 50]; the default limit is C_t = 0.1, the DTS controller's torque budget
-(DESIGN.md). At `torque_limit=50` the first policies (a Gaussian of std 1 N·m) destroy nearly every episode of this
-soft rod (E = 50), and PPO still learns to act small (results/torque_bound). A bound other than the default is a
-method of its own in tables and labels ("torque50").
+(README, "Where the paper is vague"). At `torque_limit=50` the first policies (a Gaussian of std 1 N·m) destroy
+nearly every episode of this soft rod (E = 50), and PPO still learns to act small (results/torque_bound). A bound
+other than the default is a method of its own in tables and labels ("torque50").
 Nothing is added to the observation.
 """
 

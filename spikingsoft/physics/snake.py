@@ -1,8 +1,9 @@
 """The paper's soft snake: an m-segment, n-elements-per-segment Cosserat rod on a friction plane.
 
-Conventions (DESIGN.md): ground is the x-y plane, normal +z, gravity -z; the contact plane passes through
-(0, 0, -r), so the resting centreline lies at z = 0. The snake starts straight, node 0 (the head) at the origin,
-body along -x (PyElastica direction (-1,0,0), normal (0,0,1)). Segment s is elements s·n ... s·n+n-1.
+Conventions (README, "Where the paper is vague"): ground is the x-y plane, normal +z, gravity -z; the contact
+plane passes through (0, 0, -r), so the resting centreline lies at z = 0. The snake starts straight, node 0 (the
+head) at the origin, body along -x (PyElastica direction (-1,0,0), normal (0,0,1)). Segment s is elements
+s·n ... s·n+n-1.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ class SnakeConfig:
     """n, elements per segment (the paper's 'nodes'); m·n elements, m·n+1 nodes."""
     length: float = 3.0
     """Body length L, m (the paper does not give it). This bare default is the physics tests'; the sizes of
-    `conf/snake/` set 2 m per segment (3x3: L = 6), the project's reading (README "Snake sizes")."""
+    `conf/snake/` set 2 m per segment (3x3: L = 6), the project's reading (results/length/README.md)."""
     radius: float = 0.25
     density: float = 1.0
     youngs_modulus: float = 50.0
