@@ -102,8 +102,15 @@ def test_exported_policy_acts_as_sb3_predicts(tmp_path):
     assert ck["policy_format"] == "sb3" and ck["identity"] == {"controller": "dts", "snake": "3x3"}
     # evaluate.py rebuilds the snake it was trained on (3x3, L = 6), not a default one
     from spikingsoft.config import build_task
+    from spikingsoft.errors import ConfigError
 
     assert build_task(ck["config"]).snake.cfg == env.venv.unwrapped.task.snake.cfg
+    bare = {"controller": {"name": "dts"}, "snake": {"segments": 3, "nodes": 3}, "env": SHORT, "seed": 0}
+    with pytest.raises(ConfigError) as e:  # SnakeConfig's bare default length (3 m) is not the 3x3 config's
+        export_checkpoint(model, env, bare, tmp_path / "bare.pt", model.num_timesteps)
+    assert str(e.value) == ("cfg's snake (3x3, L = 3 m) is not the env's (3x3, L = 6 m); export with the env's own "
+                            "config, spikingsoft.gym_env.task_config(num_envs, controller, snake, ...).")
+    assert not (tmp_path / "bare.pt").exists()
     raw = env.venv.reset()
     env.training = False
     want, _ = model.predict(env.normalize_obs(raw), deterministic=True)
@@ -121,7 +128,5 @@ def test_exported_policy_acts_as_sb3_predicts(tmp_path):
     # a checkpoint exported without the log std still plays deterministically; sampling it is refused
     old = {**ck, "actor": {k: v for k, v in ck["actor"].items() if k != "log_std"}}
     np.testing.assert_allclose(checkpoint_policy(env.venv.unwrapped.task, old)(torch.as_tensor(raw)).numpy(), got)
-    from spikingsoft.errors import ConfigError
-
     with pytest.raises(ConfigError, match="has no log std"):
         checkpoint_policy(env.venv.unwrapped.task, old, sample=True)

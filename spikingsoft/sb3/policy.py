@@ -81,10 +81,23 @@ def export_checkpoint(model, vecnormalize, cfg: dict, path: str | Path, frames: 
                       extra: dict | None = None) -> Path:
     """Write SB3 `model` (PPO with MlpPolicy) and its VecNormalize (or None) as a SpikingSoft checkpoint.
 
-    cfg: the run's config (controller, snake, env, seed ... as train.py stores it); frames: env steps trained;
-    extra: more keys for the checkpoint (the `ppo=sb3` trainer's iteration, trainer name and RNG states).
+    cfg: the run's config (controller, snake, env, seed ... as train.py stores it; for a `SnakeVecEnv`,
+    `gym_env.task_config` with the env's arguments); frames: env steps trained; extra: more keys for the checkpoint
+    (the `ppo=sb3` trainer's iteration, trainer name and RNG states). Where `vecnormalize` wraps a SnakeVecEnv, a
+    cfg whose snake is not the env's is refused: evaluate.py would rebuild the wrong body.
     """
+    from ..config import snake_config
+    from ..errors import ConfigError
     from ..training import checkpoint as ckpt_io
+
+    task = getattr(getattr(vecnormalize, "unwrapped", None), "task", None)
+    if task is not None and snake_config(cfg) != task.snake.cfg:
+        c, e = snake_config(cfg), task.snake.cfg
+        other = "" if c.length != e.length else ", other constants"
+        raise ConfigError(
+            f"cfg's snake ({c.segments}x{c.nodes}, L = {c.length:g} m{other}) is not the env's ({e.segments}x"
+            f"{e.nodes}, L = {e.length:g} m); export with the env's own config, "
+            "spikingsoft.gym_env.task_config(num_envs, controller, snake, ...).")
 
     pol = model.policy
     linears = [m for m in pol.mlp_extractor.policy_net if isinstance(m, nn.Linear)]
