@@ -86,6 +86,8 @@ def test_cpg_oscillates_with_equal_tonic_inputs():
     [("lif", {}, "unknown controller 'lif'; accepted: dts, torque, cpg"),
      ("dts", {"tau": 1e-4}, r"controller\.tau=0\.0001"),
      ("dts", {"bound": -1.0}, r"controller\.bound=-1\.0"),
+     ("dts", {"c_q": -1}, r"^controller\.c_q=-1 is not valid: the input gain must be positive \(the paper's is 5\)\.$"),
+     ("dts", {"c_q": 0.0}, r"^controller\.c_q=0\.0 is not valid"),
      ("dts", {"thresholds": 2}, r"unknown controller=dts setting\(s\) \[.thresholds.\]"),
      ("torque", {"torque_limit": 0.0}, r"controller\.torque_limit=0\.0")],
 )

@@ -38,6 +38,9 @@ class DTSController(Controller):
             raise ConfigError(f"controller.bound={self.bound} is not valid: the threshold range must be positive.")
         if not self.c_t >= 0:
             raise ConfigError(f"controller.c_t={self.c_t} is not valid: the torque per spike must be >= 0.")
+        if not self.c_q > 0:
+            raise ConfigError(f"controller.c_q={self.c_q} is not valid: the input gain must be positive (the "
+                              "paper's is 5).")
 
     @property
     def action_dim(self) -> int:
