@@ -1,4 +1,5 @@
-"""Shared by the entry points: refuse unknown config-group choices in one sentence, before Hydra composes."""
+"""Shared by the entry points: refuse unknown config-group choices in one sentence, before Hydra composes, and
+read the overrides a command line gave."""
 
 from __future__ import annotations
 
@@ -20,6 +21,22 @@ def choices(group: str, conf: Path = CONF) -> list[str]:
     """The options of a config group, e.g. choices('controller') -> ['cpg', 'dts', 'torque']."""
     names = sorted(p.stem for p in (conf / group).glob("*.yaml"))
     return [n for n in names if n != "physics"]
+
+
+def explicit_overrides() -> dict[str, str]:
+    """The key=value overrides given on this command line (empty outside Hydra)."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        items = HydraConfig.get().overrides.task
+    except Exception:
+        return {}
+    out = {}
+    for item in items:
+        if "=" in item:
+            k, v = item.split("=", 1)
+            out[k.lstrip("+~")] = v
+    return out
 
 
 def check_group_overrides(argv: list[str], conf: Path = CONF) -> str | None:

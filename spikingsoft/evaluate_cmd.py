@@ -13,7 +13,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig
 
-from .cli import unwritable
+from .cli import explicit_overrides, unwritable
 from .config import build_task, device_of, set_threads, to_dict
 from .controllers import method_name, method_settings, settings_text
 from .errors import ConfigError
@@ -76,14 +76,30 @@ def validate(c: dict) -> None:
     whole_number(c.get("record_signals_every", 10), "record_signals_every", 1)
 
 
-def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: Path) -> dict:
+FIXED_BY_CHECKPOINT = ("controller", "snake", "ppo", "num_envs", "dtype", "seed")
+"""Config groups and keys a checkpoint brings along: a policy plays on the controller and snake it was trained with."""
+
+
+def ignored_by_checkpoints(over: dict[str, str]) -> list[str]:
+    """The command line's overrides (cli.explicit_overrides) that evaluating checkpoints could not honour."""
+    return sorted(k for k in over if k.split(".")[0] in FIXED_BY_CHECKPOINT)
+
+
+def env_overrides(over: dict[str, str], c: dict) -> dict:
+    """The env keys given on the command line (env.K=...), with their parsed values: they apply on top of each
+    checkpoint's own env (success radius, target disk, ...), as time_limit, compile and kernel always do."""
+    return {k[4:]: c["env"][k[4:]] for k in over if k.startswith("env.") and k[4:] in c.get("env", {})}
+
+
+def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: Path, env_over: dict | None = None
+                 ) -> dict:
     """Evaluate one policy (a loaded checkpoint, or random actions if None) on the shared targets; returns its
-    summary (metrics + identity + files)."""
+    summary (metrics + identity + files). env_over: env settings given for this evaluation (env_overrides)."""
     from .recording import Recorder
 
     episodes = c["episodes"]
     env_cfg = {**run_cfg.get("env", {}), "time_limit": c["env"]["time_limit"],
-               "compile": c["env"].get("compile", True), "kernel": c["env"].get("kernel", "auto")}
+               "compile": c["env"].get("compile", True), "kernel": c["env"].get("kernel", "auto"), **(env_over or {})}
     cfg = {**run_cfg, "env": env_cfg, "device": c.get("device", "cpu")}
     task = build_task(cfg, num_envs=min(c["batch"], episodes), seed=c["eval_seed"])
     if ck is None:
@@ -122,7 +138,7 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
         "method_settings": method_settings(run_cfg["controller"]), "snake": f"{snake['segments']}x{snake['nodes']}",
         "seed": run_cfg.get("seed"), "policy": c["policy"], "metrics": metrics, "episodes_csv": str(episodes_csv),
         "recordings": [str(p) for p in rrds], "seconds": time.perf_counter() - t0, "physics": task.physics,
-    }
+    } | ({"env_overrides": env_over} if env_over else {})
 
 
 def row_label(r: dict, by: str) -> str:
@@ -148,6 +164,14 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
     if not paths and c["policy"] != "random":
         raise ConfigError("checkpoint is missing: give checkpoint=<run folder or checkpoint.pt>, or evaluate random "
                           "actions with policy=random.")
+    over = explicit_overrides()
+    fixed = ignored_by_checkpoints(over) if paths else []
+    if fixed:
+        raise ConfigError(f"each checkpoint plays with the controller, snake and recipe it was trained with, so "
+                          f"{', '.join(f'{k}={over[k]}' for k in fixed)} would be ignored; drop "
+                          f"{'it' if len(fixed) == 1 else 'them'} (random actions on a configured controller and "
+                          "snake: policy=random without checkpoint).")
+    env_over = env_overrides(over, c) if paths else {}
     runs = []
     if not paths:  # random actions on the configured controller and snake
         runs.append(evaluate_one(c, c, None, f"random_{method_name(c['controller'])}_{c['snake']['segments']}x"
@@ -159,7 +183,7 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
         label = run_label(method_name(rc["controller"]), ident["snake"], rc.get("seed", 0), c["policy"])
         if any(r["label"] == label for r in runs):
             label = f"{label}_{i}"
-        runs.append(evaluate_one(rc, c, None if c["policy"] == "random" else ck, label, out_dir)
+        runs.append(evaluate_one(rc, c, None if c["policy"] == "random" else ck, label, out_dir, env_over)
                     | {"checkpoint": str(p), "frames": int(ck.get("frames", 0))})
     # group seeds of one method / snake size
     groups: dict[tuple, list[dict]] = {}

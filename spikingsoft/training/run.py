@@ -8,6 +8,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
+from ..cli import explicit_overrides
 from ..config import set_threads, to_dict
 from ..errors import ConfigError
 from . import checkpoint as ckpt_io
@@ -15,22 +16,6 @@ from . import checkpoint as ckpt_io
 
 RESUME_MAY_SET = ("resume", "ppo.total_frames", "threads")
 """Command-line keys a resume accepts: everything else comes from the checkpoint's config."""
-
-
-def explicit_overrides() -> dict[str, str]:
-    """The key=value overrides given on this command line (empty outside Hydra)."""
-    try:
-        from hydra.core.hydra_config import HydraConfig
-
-        items = HydraConfig.get().overrides.task
-    except Exception:
-        return {}
-    out = {}
-    for item in items:
-        if "=" in item:
-            k, v = item.split("=", 1)
-            out[k.lstrip("+~")] = v
-    return out
 
 
 TRAINERS = ("torchrl", "sb3")
