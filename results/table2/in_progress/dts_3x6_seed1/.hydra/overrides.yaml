@@ -1,0 +1,3 @@
+- snake=3x6
+- seed=1
+- threads=1
