@@ -1,5 +1,6 @@
 # @package _global_
-# About a minute on a 2-core laptop: for the README and the tests. Eager physics (no compile wait).
+# Seconds on a 2-core laptop (192 frames; a checkout's first run also builds the fused C++ kernel once): for the README
+# and the tests. Eager physics (no compile wait).
 defaults:
   - torchrl
 num_envs: 8
