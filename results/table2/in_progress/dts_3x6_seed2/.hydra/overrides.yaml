@@ -1,0 +1,3 @@
+- snake=3x6
+- seed=2
+- threads=1
