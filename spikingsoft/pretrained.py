@@ -5,8 +5,14 @@ and a loader that turns any checkpoint into a plain callable policy, for the gym
     policy = load_policy("dts_3x3")            # a shipped name, a run folder or a checkpoint.pt
     action = policy(obs)                       # obs (B, obs_dim) numpy or torch -> action (B, action_dim), same kind
 
-The policy is the actor's deterministic action (the TanhNormal's mode), as `evaluate.py` plays it; the checkpoint's
-observation normaliser is part of it.
+The policy is the actor's deterministic action (the Gaussian's mean; the TanhNormal's mode for `ppo=tanh_normal`
+runs), as `evaluate.py` plays it; the checkpoint's observation normaliser is part of it.
+
+Maintainers ship a run and update the index, or play the shipped policies' 8-episode checks again after a change of
+the kernel's arithmetic (`fused.build.ARITHMETIC`; tests/test_pretrained.py asks for it):
+
+    python -m spikingsoft.pretrained NAME RUN EVALUATION/metrics.json --command "python train.py ..."
+    python -m spikingsoft.pretrained --recheck NAME [NAME ...]
 """
 
 from __future__ import annotations
