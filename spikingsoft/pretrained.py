@@ -189,7 +189,9 @@ def recheck(name: str) -> dict:
     `fused.build.ARITHMETIC`; the index's 1000-target figures stay those of its evaluation)."""
     import json
 
-    index = json.loads(INDEX_JSON.read_text())
+    index = json.loads(INDEX_JSON.read_text()) if INDEX_JSON.exists() else {}
+    if name not in index:
+        raise ConfigError(f"{name!r} is not a shipped policy; shipped: {', '.join(sorted(index))}")
     index[name].update(_check(PRETRAINED / name / ckpt_io.FILENAME))
     write_index(index)
     return index[name]
@@ -197,7 +199,6 @@ def recheck(name: str) -> dict:
 
 if __name__ == "__main__":
     import argparse
-    import json
 
     ap = argparse.ArgumentParser(
         prog="python -m spikingsoft.pretrained",
@@ -210,10 +211,7 @@ if __name__ == "__main__":
     a = ap.parse_args()
     try:
         if a.recheck:
-            shipped = json.loads(INDEX_JSON.read_text()) if INDEX_JSON.exists() else {}
             for name in a.name:
-                if name not in shipped:
-                    raise ConfigError(f"{name!r} is not a shipped policy; shipped: {', '.join(sorted(shipped))}")
                 print(name, recheck(name))
         else:
             if len(a.name) != 3 or not a.command:

@@ -91,8 +91,9 @@ def export_checkpoint(model, vecnormalize, cfg: dict, path: str | Path, frames: 
     from ..training import checkpoint as ckpt_io
 
     task = getattr(getattr(vecnormalize, "unwrapped", None), "task", None)
-    if task is not None and snake_config(cfg) != task.snake.cfg:
-        c, e = snake_config(cfg), task.snake.cfg
+    c = snake_config(cfg)
+    if task is not None and c != task.snake.cfg:
+        e = task.snake.cfg
         other = "" if c.length != e.length else ", other constants"
         raise ConfigError(
             f"cfg's snake ({c.segments}x{c.nodes}, L = {c.length:g} m{other}) is not the env's ({e.segments}x"
