@@ -9,7 +9,7 @@ from torchrl.envs.utils import check_env_specs
 from spikingsoft.cli import check_group_overrides
 from spikingsoft.config import build_env, build_task
 from spikingsoft.errors import ConfigError
-from spikingsoft.physics import substep
+from snake_shapes import mid_step_touch
 
 
 def cfg(controller="dts", snake=(3, 3), num_envs=2, **env):
@@ -59,21 +59,13 @@ def test_success_is_detected_mid_step():
     """The head touches the target at substep k* of the first env step: the episode terminates with
     game time k*·dt, and the snake is frozen at the touch."""
     task = build_task(cfg("torque", num_envs=1))
-    gamma = torch.tensor([[0.1], [-0.1], [0.1]], dtype=torch.float64)
-    s = task.snake.initial_state(1)
-    heads = [s.x[:2, 0, 0].clone()]
-    for _ in range(task.substeps):
-        s = substep(s, task.snake.params, gamma)
-        heads.append(s.x[:2, 0, 0].clone())
-    heads = torch.stack(heads)  # (501, 2)
-    # a target just out of reach at the start, which the head's path enters mid-step
-    direction = (heads[-1] - heads[0]) / (heads[-1] - heads[0]).norm()
-    target = heads[0] + direction * 0.27
+    gamma = torch.tensor([0.1, -0.1, 0.1], dtype=torch.float64)
+    # a target just out of reach at the start, which the head's path (501, 2) enters mid-step
+    target, heads, k_star = mid_step_touch(task, gamma)
     dist = (heads - target).norm(dim=1)
-    k_star = int(torch.nonzero(dist < 0.25)[0])
     assert 10 < k_star < task.substeps, "the chosen target must be touched mid-step"
     task.reset(targets=target[:, None])
-    r = task.step(gamma.T)
+    r = task.step(gamma[None])
     assert r.terminated.item() and not r.truncated.item() and r.info["reached"].item()
     assert r.info["game_time"].item() == pytest.approx(k_star * 1e-3)
     assert r.info["head_distance"].item() == pytest.approx(dist[k_star].item(), abs=1e-12)

@@ -12,7 +12,7 @@ import torch
 
 from spikingsoft.config import build_task
 from spikingsoft.evaluation import Episodes, aggregate, evaluation_targets, run_episodes, table
-from spikingsoft.physics import substep
+from snake_shapes import mid_step_touch
 from spikingsoft.training.ppo import Trainer
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -52,15 +52,7 @@ def test_episode_metrics_on_scripted_episodes():
     """Three envs with known outcomes: touched mid-step, destroyed, silent until the limit."""
     task = torque_task(3, time_limit=1.0, limit=50.0)
     gamma = torch.tensor([0.1, -0.1, 0.1], dtype=torch.float64)
-    s = task.snake.initial_state(1)
-    heads = [s.x[:2, 0, 0].clone()]
-    for _ in range(task.substeps):
-        s = substep(s, task.snake.params, gamma[:, None])
-        heads.append(s.x[:2, 0, 0].clone())
-    heads = torch.stack(heads)
-    direction = (heads[-1] - heads[0]) / (heads[-1] - heads[0]).norm()
-    touch_target = heads[0] + direction * 0.27
-    k_star = int(torch.nonzero((heads - touch_target).norm(dim=1) < 0.25)[0])
+    touch_target, heads, k_star = mid_step_touch(task, gamma)
     far = torch.tensor([9.0, 0.0], dtype=torch.float64)
     targets = torch.stack((touch_target, far, far), dim=1)
     actions = torch.stack((gamma, torch.tensor([50.0, -50.0, 50.0], dtype=torch.float64), torch.zeros(3,
