@@ -82,7 +82,7 @@ FIXED_BY_CHECKPOINT = ("controller", "snake", "ppo", "num_envs", "dtype", "seed"
 
 def ignored_by_checkpoints(over: dict[str, str]) -> list[str]:
     """The command line's overrides (cli.explicit_overrides) that evaluating checkpoints could not honour."""
-    return sorted(k for k in over if k.split(".")[0] in FIXED_BY_CHECKPOINT)
+    return sorted(k for k in over if k.split(".")[0] in FIXED_BY_CHECKPOINT and k not in ckpt_io.IDENTITY_OVERRIDES)
 
 
 def env_overrides(over: dict[str, str], c: dict) -> dict:
@@ -172,12 +172,14 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
                           f"{'it' if len(fixed) == 1 else 'them'} (random actions on a configured controller and "
                           "snake: policy=random without checkpoint).")
     env_over = env_overrides(over, c) if paths else {}
+    checkpoints = [ckpt_io.load(p) for p in paths]
+    for ck in checkpoints:  # all refused before any is played
+        ckpt_io.check_compatible(ck, ckpt_io.asked_identity(over, c))
     runs = []
     if not paths:  # random actions on the configured controller and snake
         runs.append(evaluate_one(c, c, None, f"random_{method_name(c['controller'])}_{c['snake']['segments']}x"
                                                f"{c['snake']['nodes']}", out_dir))
-    for i, p in enumerate(paths):
-        ck = ckpt_io.load(p)
+    for i, (p, ck) in enumerate(zip(paths, checkpoints)):
         rc = ck["config"]
         ident = ck["identity"]
         label = run_label(method_name(rc["controller"]), ident["snake"], rc.get("seed", 0), c["policy"])

@@ -109,18 +109,24 @@ def test_checkpoints_of_one_seed_get_a_row_each_not_a_mean(trained_run, tmp_path
 
 
 def test_settings_a_checkpoint_fixes_are_refused_and_env_settings_apply(trained_run, tmp_path):
-    """snake=, controller.*, seed= cannot change a trained policy: one sentence. An env setting applies on top of
+    """controller.*, seed= cannot change a trained policy, snake= must match it: one sentence. An env setting applies on top of
     the checkpoint's own env and is recorded: with a 100 m success radius every head touches at the first substep."""
     r = evaluate([f"checkpoint={trained_run}", "snake=5x3", "controller.c_q=3", "episodes=2", *FAST,
                   f"hydra.run.dir={tmp_path / 'no'}"])
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert r.stderr.strip().splitlines()[-1] == (
         "error: each checkpoint plays with the controller, snake and recipe it was trained with, so "
-        "controller.c_q=3, snake=5x3 would be ignored; drop them (random actions on a configured controller and "
+        "controller.c_q=3 would be ignored; drop it (random actions on a configured controller and "
         "snake: policy=random without checkpoint).")
-    out = tmp_path / "wide"
-    r = evaluate([f"checkpoint={trained_run}", "env.success_radius=100", "episodes=3", "batch=3", *FAST,
-                  f"hydra.run.dir={out}"])
+    r = evaluate([f"checkpoint={trained_run}", "snake=5x3", "episodes=2", *FAST, f"hydra.run.dir={tmp_path / 'no'}"])
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert r.stderr.strip().splitlines()[-1] == (
+        f"error: checkpoint '{trained_run / 'checkpoint.pt'}' was trained with controller=dts snake=3x3, but this "
+        "run asks for snake=5x3; use a matching checkpoint or drop the override.")
+    assert not (tmp_path / "no" / "metrics.json").exists()
+    out = tmp_path / "wide"  # naming the checkpoint's own controller and snake is accepted
+    r = evaluate([f"checkpoint={trained_run}", "controller=dts", "snake=3x3", "env.success_radius=100", "episodes=3",
+                  "batch=3", *FAST, f"hydra.run.dir={out}"])
     assert r.returncode == 0, r.stderr[-3000:]
     run = json.loads((out / "metrics.json").read_text())["runs"][0]
     assert run["env_overrides"] == {"success_radius": 100.0, "control_hz": 20.0, "time_limit": 0.3,

@@ -82,6 +82,21 @@ def identity(cfg: dict) -> dict:
     return {"controller": cfg["controller"]["name"], "snake": f"{s['segments']}x{s['nodes']}"}
 
 
+IDENTITY_OVERRIDES = ("controller", "controller.name", "snake", "snake.segments", "snake.nodes")
+"""Command-line keys that name a checkpoint's identity: given with a checkpoint, they must match it."""
+
+
+def asked_identity(over: dict[str, str], c: dict) -> dict:
+    """The identity (controller, snake) the command line's overrides `over` ask of a checkpoint, from the composed
+    config c; empty where the command names neither."""
+    wanted = {}
+    if "controller" in over or "controller.name" in over:
+        wanted["controller"] = c["controller"]["name"]
+    if any(k in over for k in ("snake", "snake.segments", "snake.nodes")):
+        wanted["snake"] = identity(c)["snake"]
+    return wanted
+
+
 def check_compatible(ckpt: dict, wanted: dict) -> None:
     """Refuse a checkpoint of another controller or snake size, in one sentence."""
     have = ckpt["identity"]

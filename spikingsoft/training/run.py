@@ -50,13 +50,8 @@ def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
     if resume:
         ck = ckpt_io.load(resume)
         over = explicit_overrides()
-        wanted = {}
-        if "controller" in over or "controller.name" in over:
-            wanted["controller"] = c["controller"]["name"]
-        if "snake" in over or "snake.segments" in over or "snake.nodes" in over:
-            wanted["snake"] = f"{c['snake']['segments']}x{c['snake']['nodes']}"
-        ckpt_io.check_compatible(ck, wanted)
-        ignored = sorted(k for k in over if k not in RESUME_MAY_SET and not k.startswith(("controller", "snake")))
+        ckpt_io.check_compatible(ck, ckpt_io.asked_identity(over, c))
+        ignored = sorted(k for k in over if k not in RESUME_MAY_SET + ckpt_io.IDENTITY_OVERRIDES)
         if ignored:
             raise ConfigError(
                 f"resume continues a run with its own config, so {', '.join(f'{k}={over[k]}' for k in ignored)} "
