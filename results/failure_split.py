@@ -1,0 +1,51 @@
+"""Where an evaluation's failures lie: near misses, and targets ahead of the snake's start against beside its body.
+
+    python results/failure_split.py EPISODES_CSV [EPISODES_CSV ...]
+
+For each `episodes_<run>.csv` that evaluate.py wrote (one row per episode: target_x, target_y in m, success,
+closest = the head's closest approach to the target in m, destroyed), prints one line: the failed episodes, how many
+of them came within 0.5 m (a near miss: closer than the r1 = 5 tier, not within the 0.25 m target) or stayed 2 m
+or more away, and the success rate over targets with x < 0 and with x >= 0. A fresh snake lies straight along -x
+with its head at the origin, so a target with x < 0 lies beside or behind its body and needs a turn.
+"""
+
+import csv
+import sys
+from pathlib import Path
+
+
+def split(rows: list[dict]) -> dict:
+    """The counts and rates for one evaluation's episodes (rows of its episodes CSV, as strings)."""
+    failed = [r for r in rows if r["success"] == "0"]
+    behind = [r for r in rows if float(r["target_x"]) < 0]
+    ahead = [r for r in rows if float(r["target_x"]) >= 0]
+
+    def rate(group: list[dict]) -> float:
+        return sum(r["success"] == "1" for r in group) / len(group) if group else float("nan")
+
+    return {
+        "episodes": len(rows),
+        "failed": len(failed),
+        "near_miss": sum(float(r["closest"]) < 0.5 for r in failed),
+        "far": sum(float(r["closest"]) >= 2.0 for r in failed),
+        "destroyed": sum(r["destroyed"] == "1" for r in rows),
+        "behind": len(behind),
+        "success_behind": rate(behind),
+        "success_ahead": rate(ahead),
+    }
+
+
+def main(argv: list[str]) -> None:
+    if not argv:
+        sys.exit(__doc__)
+    for f in argv:
+        with open(f, newline="") as fh:
+            s = split(list(csv.DictReader(fh)))
+        name = Path(f).stem.removeprefix("episodes_")
+        print(f"{name}: {s['failed']} of {s['episodes']} failed ({s['near_miss']} within 0.5 m, {s['far']} 2 m or "
+              f"more away, {s['destroyed']} destroyed); success {100 * s['success_behind']:.1f}% on the "
+              f"{s['behind']} targets with x < 0, {100 * s['success_ahead']:.1f}% on the others")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
