@@ -1,0 +1,3 @@
+- snake=3x6
+- seed=3
+- threads=1
