@@ -13,6 +13,7 @@ the kernel's arithmetic (`fused.build.ARITHMETIC`; tests/test_pretrained.py asks
 
     python -m spikingsoft.pretrained NAME RUN EVALUATION/metrics.json --command "python train.py ..."
     python -m spikingsoft.pretrained --recheck NAME [NAME ...]
+    python -m spikingsoft.pretrained --remove NAME [NAME ...]   # no longer shipped: folder and index entry go
 """
 
 from __future__ import annotations
@@ -184,17 +185,33 @@ def _check(checkpoint: Path) -> dict:
     return {"label": run["label"], "first_episodes": [int(r.split(",")[3]) for r in rows], "physics": run["physics"]}
 
 
-def recheck(name: str) -> dict:
-    """Play a shipped policy's check again under today's kernel arithmetic and store its outcomes (after a change of
-    `fused.build.ARITHMETIC`; the index's 1000-target figures stay those of its evaluation)."""
+def _index_naming(name: str) -> dict:
+    """The shipped policies' index, which must list `name` (else ConfigError, in one sentence)."""
     import json
 
     index = json.loads(INDEX_JSON.read_text()) if INDEX_JSON.exists() else {}
     if name not in index:
         raise ConfigError(f"{name!r} is not a shipped policy; shipped: {', '.join(sorted(index))}")
+    return index
+
+
+def recheck(name: str) -> dict:
+    """Play a shipped policy's check again under today's kernel arithmetic and store its outcomes (after a change of
+    `fused.build.ARITHMETIC`; the index's 1000-target figures stay those of its evaluation)."""
+    index = _index_naming(name)
     index[name].update(_check(PRETRAINED / name / ckpt_io.FILENAME))
     write_index(index)
     return index[name]
+
+
+def remove(name: str) -> None:
+    """Stop shipping `name`: delete pretrained/<name>/ and its index entry (a policy no table uses any more)."""
+    import shutil
+
+    index = _index_naming(name)
+    del index[name]
+    write_index(index)
+    shutil.rmtree(PRETRAINED / name, ignore_errors=True)
 
 
 if __name__ == "__main__":
@@ -204,15 +221,21 @@ if __name__ == "__main__":
         prog="python -m spikingsoft.pretrained",
         description="Ship a trained run as pretrained/NAME and update the index (NAME RUN EVALUATION --command ...), "
                     "or play shipped policies' 8-episode checks again after a change of the kernel's arithmetic "
-                    "(--recheck NAME ...).")
-    ap.add_argument("name", nargs="+", help="the policy's name (with --recheck: one or more shipped names)")
-    ap.add_argument("--recheck", action="store_true", help="play the named shipped policies' checks again")
+                    "(--recheck NAME ...), or stop shipping policies (--remove NAME ...).")
+    ap.add_argument("name", nargs="+", help="the policy's name (--recheck, --remove: one or more shipped names)")
+    what = ap.add_mutually_exclusive_group()
+    what.add_argument("--recheck", action="store_true", help="play the named shipped policies' checks again")
+    what.add_argument("--remove", action="store_true", help="delete the named shipped policies and their index entries")
     ap.add_argument("--command", help="the command that trained the run (to ship one)")
     a = ap.parse_args()
     try:
         if a.recheck:
             for name in a.name:
                 print(name, recheck(name))
+        elif a.remove:
+            for name in a.name:
+                remove(name)
+                print(f"removed pretrained/{name}")
         else:
             if len(a.name) != 3 or not a.command:
                 ap.error("to ship a run: NAME RUN EVALUATION --command COMMAND (RUN: the run folder or "

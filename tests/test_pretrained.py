@@ -170,3 +170,25 @@ def test_recheck_of_a_name_not_shipped_is_one_sentence():
     r = subprocess.run([sys.executable, "-m", "spikingsoft.pretrained", "--recheck", "dts_9x9"], cwd=ROOT,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 1 and r.stderr.strip() == f"error: 'dts_9x9' is not a shipped policy; shipped: {shipped}"
+
+
+def test_remove_deletes_the_policy_and_its_index_entry(tmp_path, monkeypatch):
+    """`remove` stops shipping a policy: its folder, index entry and INDEX.md row go, the others stay."""
+    import shutil
+
+    import spikingsoft.pretrained as pt
+
+    index = json.loads(INDEX.read_text())
+    for name in ("dts_3x3", "torque_3x3"):
+        shutil.copytree(PRETRAINED / name, tmp_path / name)
+    for name, value in (("PRETRAINED", tmp_path), ("INDEX_JSON", tmp_path / "index.json"),
+                        ("INDEX_MD", tmp_path / "INDEX.md")):
+        monkeypatch.setattr(pt, name, value)
+    pt.write_index({k: index[k] for k in ("dts_3x3", "torque_3x3")})
+    pt.remove("torque_3x3")
+    assert not (tmp_path / "torque_3x3").exists() and (tmp_path / "dts_3x3" / "checkpoint.pt").exists()
+    assert json.loads((tmp_path / "index.json").read_text()) == {"dts_3x3": index["dts_3x3"]}
+    md = (tmp_path / "INDEX.md").read_text()
+    assert "| `dts_3x3` |" in md and "torque_3x3" not in md
+    with pytest.raises(ConfigError, match=r"^'torque_3x3' is not a shipped policy; shipped: dts_3x3$"):
+        pt.remove("torque_3x3")
