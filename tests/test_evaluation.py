@@ -109,8 +109,9 @@ def test_checkpoints_of_one_seed_get_a_row_each_not_a_mean(trained_run, tmp_path
 
 
 def test_settings_a_checkpoint_fixes_are_refused_and_env_settings_apply(trained_run, tmp_path):
-    """controller.*, seed= cannot change a trained policy, snake= must match it: one sentence. An env setting applies on top of
-    the checkpoint's own env and is recorded: with a 100 m success radius every head touches at the first substep."""
+    """controller.*, seed= cannot change a trained policy and snake= must match it: one sentence each. An env setting
+    applies on top of the checkpoint's own env and is recorded: with a 100 m success radius every head touches at
+    the first substep."""
     r = evaluate([f"checkpoint={trained_run}", "snake=5x3", "controller.c_q=3", "episodes=2", *FAST,
                   f"hydra.run.dir={tmp_path / 'no'}"])
     assert r.returncode == 1 and "Traceback" not in r.stderr
