@@ -1,0 +1,3 @@
+- snake=3x6
+- seed=4
+- threads=1
