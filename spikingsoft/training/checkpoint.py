@@ -89,12 +89,8 @@ IDENTITY_OVERRIDES = ("controller", "controller.name", "snake", "snake.segments"
 def asked_identity(over: dict[str, str], c: dict) -> dict:
     """The identity (controller, snake) the command line's overrides `over` ask of a checkpoint, from the composed
     config c; empty where the command names neither."""
-    wanted = {}
-    if "controller" in over or "controller.name" in over:
-        wanted["controller"] = c["controller"]["name"]
-    if any(k in over for k in ("snake", "snake.segments", "snake.nodes")):
-        wanted["snake"] = identity(c)["snake"]
-    return wanted
+    asked = {k.split(".")[0] for k in over if k in IDENTITY_OVERRIDES}
+    return {k: v for k, v in identity(c).items() if k in asked}
 
 
 def check_compatible(ckpt: dict, wanted: dict) -> None:
