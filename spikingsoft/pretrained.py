@@ -120,6 +120,13 @@ def _evaluation_of(src: Path, ck: dict, evaluation: Path) -> dict:
     return e["metrics"]
 
 
+def read_index() -> dict:
+    """The shipped policies' index (`pretrained/index.json`), {} before the first is shipped."""
+    import json
+
+    return json.loads(INDEX_JSON.read_text()) if INDEX_JSON.exists() else {}
+
+
 def write_index(index: dict) -> None:
     """Write the shipped policies' index: `pretrained/index.json` (what the tests check) and `INDEX.md` (its table)."""
     import json
@@ -144,7 +151,6 @@ def add(name: str, run: str | Path, evaluation: str | Path, command: str) -> dic
 
     The small check the tests repeat (CHECK_EPISODES episodes of eval_seed 2024) is run here and stored.
     """
-    import json
     import shutil
 
     src = ckpt_io.resolve(run)
@@ -154,7 +160,7 @@ def add(name: str, run: str | Path, evaluation: str | Path, command: str) -> dic
     dst.parent.mkdir(parents=True, exist_ok=True)
     shutil.copy(src, dst)
     check = _check(dst)
-    index = json.loads(INDEX_JSON.read_text()) if INDEX_JSON.exists() else {}
+    index = read_index()
     ident = ck["identity"]
     index[name] = {
         "controller": ident["controller"], "method_settings": method_settings(ck["config"]["controller"]),
@@ -187,9 +193,7 @@ def _check(checkpoint: Path) -> dict:
 
 def _index_naming(name: str) -> dict:
     """The shipped policies' index, which must list `name` (else ConfigError, in one sentence)."""
-    import json
-
-    index = json.loads(INDEX_JSON.read_text()) if INDEX_JSON.exists() else {}
+    index = read_index()
     if name not in index:
         raise ConfigError(f"{name!r} is not a shipped policy; shipped: {', '.join(sorted(index))}")
     return index
