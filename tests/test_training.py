@@ -237,20 +237,18 @@ def test_killed_run_resumes_from_its_last_checkpoint(tmp_path):
 
 
 def test_stop_request_marks_the_first_signal_and_gives_the_second_back():
-    """Ctrl-C once: marked, not raised; the handler is back at once, so a second Ctrl-C interrupts."""
-    import os
-
+    """Ctrl-C once: marked, not raised; the handler is back at once, so a second Ctrl-C interrupts. The signals are
+    raised in this thread (`signal.raise_signal`), so each handler runs before the next line: sent to the process
+    with `os.kill` and waited for with a 0.1 s sleep, the second one's came too late once on a loaded machine."""
     from spikingsoft.training.stop import StopRequest
 
     before = signal.getsignal(signal.SIGINT)
     with StopRequest() as stop:
         assert not stop.requested
-        os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(0.1)
+        signal.raise_signal(signal.SIGINT)
         assert stop.signum == signal.SIGINT and signal.getsignal(signal.SIGINT) is before
         with pytest.raises(KeyboardInterrupt):
-            os.kill(os.getpid(), signal.SIGINT)
-            time.sleep(0.1)
+            signal.raise_signal(signal.SIGINT)
     assert signal.getsignal(signal.SIGINT) is before and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
 
 
