@@ -1,0 +1,4 @@
+- checkpoint=[results/torchrl_vs_sb3/runs/sb3_dts_3x3_seed3,results/torchrl_vs_sb3/runs/sb3_dts_3x3_seed3/snapshots/checkpoint_5005312.pt,results/torchrl_vs_sb3/runs/sb3_dts_3x3_seed3/snapshots/checkpoint_7004160.pt]
+- episodes=1000
+- eval_seed=2024
+- threads=1
