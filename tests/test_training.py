@@ -237,19 +237,24 @@ def test_killed_run_resumes_from_its_last_checkpoint(tmp_path):
 
 
 def test_stop_request_marks_the_first_signal_and_gives_the_second_back():
-    """Ctrl-C once: marked, not raised; the handler is back at once, so a second Ctrl-C interrupts. The signals are
-    raised in this thread (`signal.raise_signal`), so each handler runs before the next line: sent to the process
-    with `os.kill` and waited for with a 0.1 s sleep, the second one's came too late once on a loaded machine."""
+    """Ctrl-C once: marked, not raised; the handler is back at once, so a second Ctrl-C interrupts. Python's own
+    Ctrl-C handler is put in first: a suite started in the background (`make test &`) inherits SIGINT ignored, and
+    then the second Ctrl-C is rightly ignored too. The signals are raised in this thread, so each handler runs
+    before the next line."""
     from spikingsoft.training.stop import StopRequest
 
-    before = signal.getsignal(signal.SIGINT)
-    with StopRequest() as stop:
-        assert not stop.requested
-        signal.raise_signal(signal.SIGINT)
-        assert stop.signum == signal.SIGINT and signal.getsignal(signal.SIGINT) is before
-        with pytest.raises(KeyboardInterrupt):
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with StopRequest() as stop:
+            assert not stop.requested
             signal.raise_signal(signal.SIGINT)
-    assert signal.getsignal(signal.SIGINT) is before and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+            assert stop.signum == signal.SIGINT and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+            with pytest.raises(KeyboardInterrupt):
+                signal.raise_signal(signal.SIGINT)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    finally:
+        signal.signal(signal.SIGINT, inherited)
 
 
 def test_sigterm_ends_the_iteration_with_a_checkpoint_and_resume_continues(tmp_path):
