@@ -1,0 +1,4 @@
+- checkpoint=[results/torchrl_vs_sb3/on_3x6/runs/sb3_dts_3x6_seed1]
+- episodes=1000
+- eval_seed=2024
+- threads=1
