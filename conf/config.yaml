@@ -13,6 +13,7 @@ dtype: float32     # float32 for speed, float64 for parity with PyElastica
 seed: 0
 threads: auto      # torch.set_num_threads; auto = the machine's cores shared among parallel (joblib) jobs
 resume: null       # a run folder or checkpoint.pt to continue (train.py resume=outputs/...)
+stop_at: null      # stop (with a checkpoint) at the first iteration past this many frames of ppo.total_frames; resume continues
 
 hydra:
   run:

@@ -11,20 +11,24 @@
 #   1. train into FOLDER/in_progress/NAME (`train.py ARGS threads=1`), or resume the checkpoint already there;
 #      its output goes to FOLDER/in_progress/NAME/cli.log;
 #   2. once trained to its frames: move it to FOLDER/runs/NAME, evaluate it on the 1000 fixed targets (eval_seed
-#      2024, 50 s, deterministic) into FOLDER/evaluation/NAME_2024/ and collect it (results/collect.py:
+#      2024, 50 s, deterministic; or EVAL_SEED's) into FOLDER/evaluation/NAME_<EVAL_SEED>/ and collect it (results/collect.py:
 #      runs/NAME/metrics.json, evaluation/episodes_<label>.csv);
 #   3. evaluate its snapshots the same way into FOLDER/evaluation/NAME_snapshots/ (metrics and table; their
 #      episodes CSVs are dropped) and write runs/NAME/success_vs_frames.csv.
 # To stop: `touch PLAN.stop` lets the runs in progress finish and starts no more; `pkill -TERM -f train.py` stops
 # them now, after their iteration in progress, with a checkpoint (a stopped run's worker ends too).
-# PY (default .venv/bin/python), EPISODES (default 1000) and EVAL_ARGS (more evaluate.py overrides, e.g. for a
-# quick test) may be set in the environment.
+# PY (default .venv/bin/python), EPISODES (default 1000), EVAL_ARGS (more evaluate.py overrides, e.g. for a
+# quick test), EVAL_SEED (default 2024, the fixed targets; a screen that chooses settings sets another, e.g. 7, the
+# validation targets) and TRAIN_ARGS (train.py overrides added to every run of the plan, e.g. stop_at=3000000 for a
+# screen at 3e6 frames of the 1e7 schedule) may be set in the environment.
 set -u
 cd "$(dirname "$0")/.."
 PLAN=$1
 PY=${PY:-.venv/bin/python}
 EPISODES=${EPISODES:-1000}
 EVAL_ARGS=${EVAL_ARGS:-}
+EVAL_SEED=${EVAL_SEED:-2024}
+TRAIN_ARGS=${TRAIN_ARGS:-}
 LOCKS=${TMPDIR:-/tmp}/spikingsoft-queue
 mkdir -p "$LOCKS"
 say() { echo "$(date -u +%FT%TZ) $*"; }
@@ -35,7 +39,7 @@ frames_of() {  # the frames of a run folder's checkpoint
 
 evaluate() {  # evaluate CHECKPOINTS OUT
     # shellcheck disable=SC2086  # the overrides are words
-    "$PY" evaluate.py "checkpoint=[$1]" episodes="$EPISODES" eval_seed=2024 threads=1 $EVAL_ARGS hydra.run.dir="$2" \
+    "$PY" evaluate.py "checkpoint=[$1]" episodes="$EPISODES" eval_seed="$EVAL_SEED" threads=1 $EVAL_ARGS hydra.run.dir="$2" \
         > "$2.log" 2>&1 \
         && mv "$2.log" "$2/evaluate.log"
 }
@@ -49,11 +53,12 @@ run_one() {  # run_one FOLDER NAME ARGS: 0 once collected, else train.py's statu
     mkdir -p "$d"
     if [ -e "$d/checkpoint.pt" ]; then
         say "resume $d at $(frames_of "$d") frames"
-        "$PY" train.py resume="$d" >> "$d/cli.log" 2>&1
+        # shellcheck disable=SC2086  # the overrides are words
+        "$PY" train.py resume="$d" $TRAIN_ARGS >> "$d/cli.log" 2>&1
     else
         say "train $d: $args"
         # shellcheck disable=SC2086  # the overrides are words
-        "$PY" train.py $args threads=1 hydra.run.dir="$d" >> "$d/cli.log" 2>&1
+        "$PY" train.py $args $TRAIN_ARGS threads=1 hydra.run.dir="$d" >> "$d/cli.log" 2>&1
     fi
     rc=$?
     if [ $rc != 0 ]; then
@@ -69,14 +74,14 @@ run_one() {  # run_one FOLDER NAME ARGS: 0 once collected, else train.py's statu
 collect_one() {  # collect_one FOLDER NAME: evaluate runs/NAME and its snapshots, and collect it
     local folder=$1 name=$2 run=$1/runs/$2 snaps
     mkdir -p "$folder/evaluation"
-    evaluate "$run" "$folder/evaluation/${name}_2024" || { say "$run: evaluation failed"; return 1; }
-    "$PY" results/collect.py "$folder" "$folder/evaluation/${name}_2024" "$run" || return 1
+    evaluate "$run" "$folder/evaluation/${name}_${EVAL_SEED}" || { say "$run: evaluation failed"; return 1; }
+    "$PY" results/collect.py "$folder" "$folder/evaluation/${name}_${EVAL_SEED}" "$run" || return 1
     snaps=$(ls "$run"/snapshots/checkpoint_*.pt 2>/dev/null | sort -V | paste -sd, -)
     if [ -n "$snaps" ]; then
         evaluate "$snaps" "$folder/evaluation/${name}_snapshots" || { say "$run: snapshot evaluation failed"; return 1; }
         rm -f "$folder/evaluation/${name}_snapshots"/episodes_*.csv
         "$PY" -m spikingsoft.paper curve "$folder/evaluation/${name}_snapshots/metrics.json" \
-            "$folder/evaluation/${name}_2024/metrics.json" --out "$run/success_vs_frames.csv" > /dev/null
+            "$folder/evaluation/${name}_${EVAL_SEED}/metrics.json" --out "$run/success_vs_frames.csv" > /dev/null
     fi
     say "collected $run"
 }

@@ -49,6 +49,12 @@ class TaskConfig:
     target_center: tuple[float, float] = (4.0, 0.0)
     target_radius: float = 8.0
     """Targets are uniform over the disk of this radius around target_center."""
+    behind_share: float = 0.0
+    """Share of targets drawn uniformly from the part of the disk behind the start (x < 0, where a fresh snake,
+    which crawls head first toward +x, must turn round), the rest uniformly from the whole disk; 0 (the paper's
+    task, and evaluation's always) draws every target from the whole disk, with the same random numbers as before
+    this setting existed. The whole disk's own share behind the start is about 0.195 (radius 8 around (4, 0)).
+    Training sets it through ppo.behind_share."""
     success_radius: float = 0.25
     """The target's radius: success when the head is closer."""
     reward_tiers: tuple[tuple[float, float], ...] = ((0.25, 10.0), (0.5, 5.0), (1.0, 1.0))
@@ -79,6 +85,12 @@ class TaskConfig:
             v = getattr(self, k)
             if not (isinstance(v, (int, float)) and v > 0):
                 raise ConfigError(f"env.{k}={v!r} is not valid: it must be a positive number.")
+        if not (isinstance(self.behind_share, (int, float)) and 0.0 <= self.behind_share <= 1.0):
+            raise ConfigError(f"behind_share={self.behind_share!r} is not valid: it must be a share in [0, 1].")
+        if self.behind_share > 0 and self.target_center[0] - self.target_radius >= 0:
+            raise ConfigError(f"behind_share={self.behind_share} needs targets behind the start (x < 0), but the "
+                              f"target disk (radius {self.target_radius} around {tuple(self.target_center)}) has "
+                              "none; use behind_share=0.")
 
     @classmethod
     def from_dict(cls, d: dict) -> "TaskConfig":
@@ -235,12 +247,31 @@ class TargetReaching:
 
     # --- episode control ---------------------------------------------------------------------------------------
     def sample_targets(self, n: int) -> Tensor:
-        """(2, n) targets uniform over the disk (area-uniform radius)."""
+        """(2, n) targets uniform over the disk (area-uniform radius), or, with `behind_share` > 0, each one with
+        that probability uniform over the disk's part at x < 0 instead (TaskConfig.behind_share)."""
         u = torch.rand(2, n, generator=self.generator, dtype=self.dtype, device=self.device)
         r = self.cfg.target_radius * u[0].sqrt()
         th = 2 * math.pi * u[1]
         cx, cy = self.cfg.target_center
-        return torch.stack((cx + r * torch.cos(th), cy + r * torch.sin(th)))
+        targets = torch.stack((cx + r * torch.cos(th), cy + r * torch.sin(th)))
+        if self.cfg.behind_share > 0:
+            behind = torch.rand(n, generator=self.generator, dtype=self.dtype, device=self.device) < self.cfg.behind_share
+            targets[:, behind] = self._sample_behind(int(behind.sum()))
+        return targets
+
+    def _sample_behind(self, n: int, tries: int = 32) -> Tensor:
+        """(2, n) targets uniform over the disk's part at x < 0: rejection from its bounding box, `tries` candidates a
+        target (each accepted with probability >= 0.5 for any disk that reaches x < 0, so all 32 fail with
+        probability < 3e-10; such a target keeps its last candidate, inside the box but perhaps outside the disk)."""
+        R, (cx, cy) = self.cfg.target_radius, self.cfg.target_center
+        x_lo, half = cx - R, math.sqrt(max(R * R - cx * cx, 0.0)) if cx > 0 else R
+        u = torch.rand(2, n, tries, generator=self.generator, dtype=self.dtype, device=self.device)
+        x = x_lo + (min(0.0, cx + R) - x_lo) * u[0]
+        y = cy + half * (2 * u[1] - 1)
+        inside = (x - cx) ** 2 + (y - cy) ** 2 < R * R
+        first = torch.where(inside.any(-1), inside.float().argmax(-1), tries - 1)
+        pick = first[:, None]
+        return torch.stack((x.gather(-1, pick)[:, 0], y.gather(-1, pick)[:, 0]))
 
     def reset(self, mask: Tensor | None = None, targets: Tensor | None = None) -> Tensor:
         """Restart the snakes where mask (B,) is True (all if None); the others are untouched. Returns obs.

@@ -12,6 +12,7 @@ ppo:
   time_limit: 50.0         # training episode length, s (as evaluation's)
   end_at_touch: true       # a touch ends the training episode (terminated, no bootstrap), as in evaluation
   stagger_start: false
+  behind_share: 0.0        # share of training targets drawn behind the start (x < 0); 0: the paper's uniform disk
   epochs: 10
   minibatch_size: 64       # 128 minibatches x 10 epochs = 1280 gradient steps per update
   lr: 3.0e-4

@@ -74,6 +74,9 @@ class PPOConfig:
     time_limit: float = 50.0
     end_at_touch: bool = True
     """Training episodes end at the touch (as evaluation's do); False: they go on to time_limit (TaskConfig)."""
+    behind_share: float = 0.0
+    """Share of training targets drawn from the disk's part behind the start (x < 0; TaskConfig.behind_share);
+    0: the paper's uniform disk. Evaluation always draws from the whole disk."""
     stagger_start: bool = False
     """The first training episode of each snake starts at a random step of its time budget (TaskConfig)."""
     epochs: int = 10
@@ -150,6 +153,9 @@ class PPOConfig:
         if not (isinstance(c.log_std_init, (int, float)) and -5.0 <= c.log_std_init <= 5.0):
             raise ConfigError(f"ppo.log_std_init={c.log_std_init!r} is not valid: it must be a number in [-5, 5] "
                               "(the natural log of the initial action std).")
+        if not (isinstance(c.behind_share, (int, float)) and 0.0 <= c.behind_share <= 1.0):
+            raise ConfigError(f"ppo.behind_share={c.behind_share!r} is not valid: it must be a share in [0, 1] (of "
+                              "training targets drawn behind the start).")
         if c.obs_norm not in OBS_NORMS:
             raise ConfigError(f"ppo.obs_norm={c.obs_norm!r} is not valid; accepted: {', '.join(OBS_NORMS)}.")
         if not 0 <= c.lr_min <= c.lr_max or (c.lr_schedule == "kl" and c.lr_min == 0):
@@ -203,7 +209,7 @@ class Trainer:
         self._check_memory(cfg)
         torch.manual_seed(seed)
         self.task = build_task(cfg, time_limit=self.ppo.time_limit, end_at_touch=self.ppo.end_at_touch,
-                               stagger_start=self.ppo.stagger_start)
+                               stagger_start=self.ppo.stagger_start, behind_share=self.ppo.behind_share)
         self.env = TransformedEnv(SnakeEnv(self.task), RewardSum())
         self.env.set_seed(seed)
         lo, hi = self.task.controller.action_bounds
@@ -292,10 +298,13 @@ class Trainer:
         self.iteration, self.frames = int(ck["iteration"]), int(ck["frames"])
 
     # --- training ----------------------------------------------------------------------------------------------
-    def train(self, progress: bool = True, on_iteration=None) -> dict:
-        """Train until total_frames, or until a stop signal ends the iteration in progress (`stopped_by`; see
-        `stop.StopRequest`), with a checkpoint either way; returns the last iteration's metrics."""
-        remaining = self.ppo.total_frames - self.frames
+    def train(self, progress: bool = True, on_iteration=None, stop_at: int | None = None) -> dict:
+        """Train until total_frames (or the first iteration at or past `stop_at` frames, the learning-rate schedule
+        still counting to total_frames, so that a resume continues the same run), or until a stop signal ends the
+        iteration in progress (`stopped_by`; see `stop.StopRequest`), with a checkpoint either way; returns the last
+        iteration's metrics."""
+        end = self.ppo.total_frames if stop_at is None else min(stop_at, self.ppo.total_frames)
+        remaining = end - self.frames
         if remaining <= 0:
             log.info("nothing to do: %d frames already trained", self.frames)
             return {}

@@ -11,10 +11,11 @@ from omegaconf import DictConfig
 from ..cli import explicit_overrides
 from ..config import set_threads, to_dict
 from ..errors import ConfigError
+from ..settings import whole_number
 from . import checkpoint as ckpt_io
 
 
-RESUME_MAY_SET = ("resume", "ppo.total_frames", "threads")
+RESUME_MAY_SET = ("resume", "ppo.total_frames", "threads", "stop_at")
 """Command-line keys a resume accepts: everything else comes from the checkpoint's config."""
 
 
@@ -47,6 +48,9 @@ def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
     """Train as configured (or continue `resume`); returns the run folder."""
     c = to_dict(cfg)
     resume = c.pop("resume", None)
+    stop_at = c.pop("stop_at", None)
+    if stop_at is not None:
+        stop_at = whole_number(stop_at, "stop_at", 1)
     if resume:
         ck = ckpt_io.load(resume)
         over = explicit_overrides()
@@ -70,7 +74,10 @@ def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
         run_dir = Path(output_dir)
         set_threads(c)
         trainer = make_trainer(c, run_dir)
-    trainer.train(progress=progress)
+    if stop_at is not None and trainer.cfg["ppo"].get("trainer", "torchrl") != "torchrl":
+        raise ConfigError(f"stop_at={stop_at} is for ppo=torchrl; with ppo={trainer.cfg['ppo']['trainer']} set "
+                          "ppo.total_frames instead (its learning-rate schedule then ends there).")
+    trainer.train(progress=progress, **({} if stop_at is None else {"stop_at": stop_at}))
     from .logs import plot_curves
 
     png = plot_curves(run_dir)
@@ -80,4 +87,8 @@ def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
         print(f"stopped by {signal.Signals(stopped).name} at {trainer.frames} frames (iteration {trainer.iteration}), "
               f"checkpoint written; continue with: python train.py resume={run_dir}")
         sys.exit(128 + stopped)  # the shell's convention for a process ended by that signal
+    total = trainer.cfg["ppo"]["total_frames"]
+    if stop_at is not None and trainer.frames < total:
+        print(f"stopped at {trainer.frames} of {total} frames (stop_at={stop_at}), checkpoint written; continue with: "
+              f"python train.py resume={run_dir}")
     return run_dir
