@@ -1,6 +1,7 @@
 """The target-reaching task and its TorchRL env."""
 
 import math
+import re
 
 import pytest
 import torch
@@ -141,6 +142,39 @@ def test_targets_fill_the_disk():
     assert r.max() <= 8.0
     assert (r < 4.0).double().mean().item() == pytest.approx(0.25, abs=0.02)  # area-uniform
     assert t[0].mean().item() == pytest.approx(4.0, abs=0.1)
+
+
+def segment_area(R: float, d: float) -> float:
+    """Area of the part of a disk of radius R beyond a chord at distance d from its centre."""
+    return R * R * math.acos(d / R) - d * math.sqrt(R * R - d * d)
+
+
+def test_behind_share_draws_that_share_of_targets_behind_the_start():
+    plain = build_task(cfg(num_envs=1)).sample_targets(1000)
+    assert torch.equal(build_task(cfg(num_envs=1, behind_share=0.0)).sample_targets(1000), plain)  # unchanged
+    behind = build_task(cfg(num_envs=1, behind_share=1.0)).sample_targets(40000)
+    r = (behind - torch.tensor([[4.0], [0.0]], dtype=torch.float64)).norm(dim=0)
+    assert behind[0].max() < 0 and r.max() <= 8.0
+    # uniform over the circular segment x < 0 (chord 4 m from the centre): its part beyond x = -2 (chord at 6 m)
+    assert (behind[0] < -2).double().mean().item() == pytest.approx(segment_area(8, 6) / segment_area(8, 4), abs=0.01)
+    assert behind[1].mean().item() == pytest.approx(0.0, abs=0.05)
+    mixed = build_task(cfg(num_envs=1, behind_share=0.4)).sample_targets(40000)
+    own = segment_area(8, 4) / (math.pi * 64)  # the whole disk's share behind the start, about 0.195
+    assert (mixed[0] < 0).double().mean().item() == pytest.approx(0.4 + 0.6 * own, abs=0.01)
+
+
+@pytest.mark.parametrize("share, needle", [
+    (1.5, "behind_share=1.5 is not valid: it must be a share in [0, 1]."),
+    ("x", "behind_share='x' is not valid"),
+])
+def test_behind_share_out_of_range_is_refused(share, needle):
+    with pytest.raises(ConfigError, match=re.escape(needle)):
+        build_task(cfg(num_envs=1, behind_share=share))
+
+
+def test_behind_share_needs_a_disk_that_reaches_behind_the_start():
+    with pytest.raises(ConfigError, match=r"behind_share=0.5 needs targets behind the start \(x < 0\)"):
+        build_task(cfg(num_envs=1, behind_share=0.5, target_center=[9.0, 0.0]))
 
 
 def test_seeded_runs_reproduce_exactly():

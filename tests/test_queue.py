@@ -62,3 +62,17 @@ def test_a_run_held_by_another_worker_is_not_taken(tmp_path):
         holder.kill()
     assert r.returncode == 0 and f"nothing left to take in {plan}" in r.stdout, r.stdout + r.stderr
     assert not study.exists()
+
+
+def test_a_screen_stops_its_runs_at_train_args_frames_and_evaluates_on_eval_seed(tmp_path):
+    study = tmp_path / "study"
+    plan = tmp_path / "plan.txt"
+    plan.write_text(f"{study} screen_seed0 {SMALL} seed=0\n")
+    r = queue(plan, TMPDIR=str(tmp_path), TRAIN_ARGS="stop_at=16", EVAL_SEED="7")
+    assert r.returncode == 0, r.stdout + r.stderr
+    run = study / "runs" / "screen_seed0"
+    entry = json.loads((run / "metrics.json").read_text())
+    assert entry["frames"] == 16  # of the plan's 32: stopped with its checkpoint, resumable to the end
+    evaluated = json.loads((study / "evaluation" / "screen_seed0_7" / "metrics.json").read_text())
+    assert evaluated["eval_seed"] == 7
+    assert not (study / "evaluation" / "screen_seed0_2024").exists()

@@ -107,6 +107,35 @@ def test_linear_lr_schedule_anneals_with_frames(tmp_path):
     assert lrs == pytest.approx([3e-3 * 32 / 48, 3e-3 * 16 / 48, 0.0])
 
 
+def test_stop_at_ends_early_on_the_whole_schedule_and_a_resume_finishes_it(tmp_path):
+    cfg = tiny_cfg(total=48)
+    cfg["ppo"].update(lr_schedule="linear", lr=3e-3)
+    t = Trainer(cfg, tmp_path / "a")
+    t.train(progress=False, stop_at=20)  # the first iteration at or past 20 frames: the second (32)
+    assert ckpt_io.load(tmp_path / "a")["frames"] == 32
+    lrs = [v for _, v in read_scalars(tmp_path / "a")["lr"]]
+    assert lrs == pytest.approx([3e-3 * 32 / 48, 3e-3 * 16 / 48])  # annealed over 48 frames, not 20
+    ck = ckpt_io.load(tmp_path / "a")
+    Trainer(ck["config"], tmp_path / "a", resume=ck).train(progress=False)
+    Trainer(cfg, tmp_path / "b").train(progress=False)
+    a, b = read_scalars(tmp_path / "a"), read_scalars(tmp_path / "b")
+    assert [v for _, v in a["lr"]] == pytest.approx([v for _, v in b["lr"]])
+    assert [i for i, _ in a["frames"]] == [1, 2, 3]
+
+
+def test_train_py_stop_at_says_how_to_continue(tmp_path):
+    run = tmp_path / "run"
+    r = subprocess.run([sys.executable, "train.py", "ppo=smoke", "stop_at=100", f"hydra.run.dir={run}"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert f"stopped at 128 of 192 frames (stop_at=100), checkpoint written; continue with: python train.py " \
+           f"resume={run}" in r.stdout
+    assert ckpt_io.load(run)["frames"] == 128 and "stop_at" not in ckpt_io.load(run)["config"]
+    r = subprocess.run([sys.executable, "train.py", "ppo=smoke", "stop_at=-1", f"hydra.run.dir={run}2"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode != 0 and "stop_at=-1" in r.stderr and "Traceback" not in r.stderr
+
+
 def test_resume_continues_and_same_seed_reproduces(tmp_path):
     a = Trainer(tiny_cfg(total=32), tmp_path / "a")
     a.train(progress=False)
