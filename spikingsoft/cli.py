@@ -123,13 +123,13 @@ def hydra_entry(config_name: str, run) -> None:
     import hydra
     from hydra.core.hydra_config import HydraConfig
 
-    from .errors import ConfigError
+    from .errors import USER_ERRORS
 
     @hydra.main(config_path=str(CONF), config_name=config_name, version_base="1.3")
     def main(cfg) -> None:
         try:
             run(cfg, Path(HydraConfig.get().runtime.output_dir))
-        except ConfigError as e:
+        except USER_ERRORS as e:
             sys.exit(f"error: {e}")
 
     guard_argv()

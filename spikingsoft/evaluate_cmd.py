@@ -6,7 +6,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import time
 from pathlib import Path
 
@@ -17,6 +16,7 @@ from .cli import explicit_overrides, unwritable
 from .config import build_task, device_of, set_threads, to_dict
 from .controllers import method_name, method_settings, settings_text
 from .errors import ConfigError
+from .files import warn_if_short, write_text
 from .paper import size_label
 from .settings import whole_number
 from .evaluation import (aggregate, checkpoint_policy, evaluation_targets, random_policy, run_episodes, run_label,
@@ -49,10 +49,8 @@ def find_checkpoints(spec) -> list[Path]:
     return found
 
 
-def write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+RECORDING_BYTES = 1_300_000
+"""About the size of one recorded 50 s episode's .rrd (measured: 1.2-1.4 MB at the default trace rates)."""
 
 
 def check_writable(folder: Path) -> None:
@@ -131,7 +129,7 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
         w.writerow([i, *eps.target[i], int(eps.success[i]), eps.game_time[i], eps.total_reward[i], eps.silence[i],
                     int(eps.destroyed[i]), eps.closest[i]])
     episodes_csv = out_dir / f"episodes_{label}.csv"
-    write_atomic(episodes_csv, buf.getvalue())
+    write_text(episodes_csv, buf.getvalue())
     snake = run_cfg["snake"]
     return {
         "label": label, "controller": run_cfg["controller"]["name"], "method": method_name(run_cfg["controller"]),
@@ -171,6 +169,10 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
                           f"{', '.join(f'{k}={over[k]}' for k in fixed)} would be ignored; drop "
                           f"{'it' if len(fixed) == 1 else 'them'} (random actions on a configured controller and "
                           "snake: policy=random without checkpoint).")
+    runs_n = max(1, len(paths))
+    warn_if_short(out_dir, runs_n * (c["record"] * round(RECORDING_BYTES * c["env"]["time_limit"] / 50.0)
+                                     + c["episodes"] * 120) + 100_000,
+                  f"this evaluation's {runs_n * c['record']} recording(s), episodes CSVs and tables")
     env_over = env_overrides(over, c) if paths else {}
     checkpoints = [ckpt_io.load(p) for p in paths]
     for ck in checkpoints:  # all refused before any is played
@@ -217,8 +219,8 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
               f"{c['eval_seed']}; {seeds_note}.\n"
     result = {"table": summary, "runs": runs, "episodes": c["episodes"], "eval_seed": c["eval_seed"],
               "time_limit": c["env"]["time_limit"]}
-    write_atomic(out_dir / "metrics.json", json.dumps(result, indent=2))
-    write_atomic(out_dir / "table.md", md)
+    write_text(out_dir / "metrics.json", json.dumps(result, indent=2))
+    write_text(out_dir / "table.md", md)
     print(md)
     print(f"metrics: {out_dir / 'metrics.json'}\ntable: {out_dir / 'table.md'}")
     from .recording import episode_file

@@ -44,7 +44,8 @@ from .controllers.dts_examples import (  # noqa: E402
     figure3_example,
 )
 from .controllers import method_name  # noqa: E402
-from .errors import ConfigError  # noqa: E402
+from .errors import USER_ERRORS, ConfigError  # noqa: E402
+from .files import save_figure  # noqa: E402
 from .training import checkpoint as ckpt_io  # noqa: E402
 from .training.logs import read_scalars  # noqa: E402
 
@@ -94,7 +95,7 @@ def draw_figure3(path: Path) -> Path:
     ax_o.set_xlabel("time (s)")
     ax_o.set_xlim(t[0], t[-1] + FIG3_DT)
     ax_o.legend(loc="lower left", fontsize=8, ncol=2)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     return path
 
 
@@ -138,7 +139,7 @@ def draw_figure2(path: Path, seconds: float = 30.0) -> Path:
             ax.axvline(s.reset_position(u_p), color="gray", ls=":", lw=1)
     fig.suptitle(f"Mass-spring-damper driven by one DTS neuron: m = {s.m:g} kg, k = {s.k:g} N/m, d = {s.d:g} N s/m, "
                  f"$C_q$ = {s.c_q:g} /m, $C_t$ = {s.c_t:g} N, $\\tau$ = {s.tau:g} s, dt = {s.dt:g} s", fontsize=11)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     return path
 
 
@@ -279,7 +280,7 @@ def _draw_curves(curves: dict[str, Curve], path: Path, by: str, smooth: int) -> 
                  f"trailing moving average over {smooth} iterations", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     return path
 
 
@@ -323,7 +324,7 @@ def figure4_main(argv: list[str]) -> None:
             raise ConfigError(f"none of the {len(runs)} runs under {', '.join(map(repr, args.runs))} gives a "
                               f"Fig. 4 curve: a curve needs {kinds} runs that logged episode_reward (a finished "
                               "episode).")
-    except ConfigError as e:
+    except USER_ERRORS as e:
         raise SystemExit(f"error: {e}") from None
 
 
@@ -364,7 +365,7 @@ def draw_success(groups: dict[str, list[Path]], path: Path, title: str) -> Path:
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     return path
 
 

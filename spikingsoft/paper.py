@@ -20,6 +20,9 @@ import argparse
 import json
 from pathlib import Path
 
+from .errors import WriteError
+from .files import make_folder, write_text
+
 # (success %, ±), (game time s, ±), (total reward, ±), (silence %, ±); ± across the paper's five training seeds
 TABLE1 = {
     "Random action": ((9.70, 2.28), (46.71, 10.19), (-13769.06, 9274.31), (0.0, None)),
@@ -141,8 +144,11 @@ def main(argv: list[str] | None = None) -> None:
     else:
         md = text = compare(a.which, a.metrics)
     if a.out:
-        Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.out).write_text(text)
+        try:
+            make_folder(Path(a.out).parent, parents=True)
+            write_text(a.out, text)
+        except WriteError as e:
+            raise SystemExit(f"error: {e}") from None
     print(md)
 
 

@@ -25,7 +25,8 @@ import numpy as np
 import torch
 
 from .controllers import method_settings, settings_text
-from .errors import ConfigError
+from .errors import USER_ERRORS, ConfigError
+from .files import write_text
 from .training import checkpoint as ckpt_io
 
 REPOSITORY = Path(__file__).resolve().parent.parent
@@ -131,7 +132,7 @@ def write_index(index: dict) -> None:
     """Write the shipped policies' index: `pretrained/index.json` (what the tests check) and `INDEX.md` (its table)."""
     import json
 
-    INDEX_JSON.write_text(json.dumps(index, indent=1, sort_keys=True) + "\n")
+    write_text(INDEX_JSON, json.dumps(index, indent=1, sort_keys=True) + "\n")
     lines = ["# Shipped policies", "",
              "Each is the best seed of its configuration, evaluated on the 1000 fixed targets (eval_seed 2024, "
              "50 s, deterministic policy). Use `evaluate.py checkpoint=pretrained/NAME` or "
@@ -142,7 +143,7 @@ def write_index(index: dict) -> None:
         settings = settings_text(e.get("method_settings", {}))
         lines.append(f"| `{k}` | {e['controller']}{settings} {e['snake']} (L = {e['length']:g} m), seed {e['seed']}{by} | {e['frames']:.2e} | "
                      f"{e['success']:.1%} | {e['game_time']:.1f} | {e['total_reward']:.0f} | `{e['command']}` |")
-    INDEX_MD.write_text("\n".join(lines) + "\n")
+    write_text(INDEX_MD, "\n".join(lines) + "\n")
 
 
 def add(name: str, run: str | Path, evaluation: str | Path, command: str) -> dict:
@@ -245,5 +246,5 @@ if __name__ == "__main__":
                 ap.error("to ship a run: NAME RUN EVALUATION --command COMMAND (RUN: the run folder or "
                          "checkpoint.pt; EVALUATION: the metrics.json of its 1000-episode evaluation)")
             print(add(*a.name, a.command))
-    except ConfigError as e:  # a user's mistake: its sentence, no traceback
+    except USER_ERRORS as e:  # a user's mistake or a failed write: its sentence, no traceback
         raise SystemExit(f"error: {e}") from None

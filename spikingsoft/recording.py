@@ -33,10 +33,11 @@ from __future__ import annotations
 
 import os
 import sys
-import uuid
 from pathlib import Path
 
 import numpy as np
+
+from .files import write_atomic
 
 APP_ID = "spikingsoft"
 SNAKE_RADIUS = 0.25
@@ -171,6 +172,8 @@ def write_episode(path: str | Path, ep: dict, recording_id: str,
                   ranges: dict[str, tuple[float, float]] | None = None) -> None:
     """One episode trace (evaluation._episode_trace) as one recording in its own .rrd file, with a default blueprint
     whose plot ranges are `ranges` (panel_ranges; default: fitted to this episode)."""
+    # Rerun's writer logs its own error when the disk fills; verify_rrd finds the file cut short and says so
+    os.environ.setdefault("RUST_LOG", "re_sdk::recording_stream=off")
     import rerun as rr
     import rerun.blueprint as rrb
 
@@ -243,18 +246,35 @@ class Recorder:
         self.extremes = _merge_extremes(self.extremes, signal_extremes(ep))
 
     def close(self) -> list[Path]:
-        """Write the files (each atomically: a temporary name, then renamed); returns their paths in episode order."""
+        """Write the files (each atomically: a temporary name, checked by Rerun's reader, then renamed); returns their
+        paths in episode order. A file that fails (e.g. a full disk: Rerun's writer does not raise, it leaves the
+        file short of its footer) raises WriteError; the files written before it stay, each one whole."""
         ranges = panel_ranges(extremes=self.extremes)
         out = []
-        for index, ep in sorted(self.episodes, key=lambda e: e[0]):
+        episodes, self.episodes = sorted(self.episodes, key=lambda e: e[0]), []
+        for index, ep in episodes:
             final = self.folder / episode_file(self.label, index)
-            tmp = self.folder / f".{final.name}.{uuid.uuid4().hex}.tmp"  # created by rerun, with the umask's mode
-            try:
-                write_episode(tmp, ep, recording_id=final.stem.removeprefix("recording_"), ranges=ranges)
-                os.replace(tmp, final)
-            finally:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
+            rid = final.stem.removeprefix("recording_")
+            write_atomic(final, lambda tmp: write_episode(tmp, ep, recording_id=rid, ranges=ranges), verify=verify_rrd)
             out.append(final)
-        self.episodes = []
         return out
+
+
+def verify_rrd(path: str | Path) -> None:
+    """Raise ValueError unless `path` is a whole .rrd: Rerun's own reader finds a recording and reads its footer's
+    manifest (a file cut short, e.g. by a full disk, has no footer)."""
+    import warnings
+
+    from rerun.chunk import RrdReader
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "no footer/manifest": the store() below refuses it
+            reader = RrdReader(path)
+            if not reader.recordings():
+                raise ValueError("it holds no recording")
+            reader.store()
+    except ValueError:
+        raise
+    except Exception as e:  # Rerun's RuntimeError for a damaged file
+        raise ValueError(f"Rerun cannot read it back: {e}") from None

@@ -286,12 +286,21 @@ def test_stop_request_marks_the_first_signal_and_gives_the_second_back():
         signal.signal(signal.SIGINT, inherited)
 
 
-def test_sigterm_ends_the_iteration_with_a_checkpoint_and_resume_continues(tmp_path):
-    """SIGTERM (a scheduler's pre-emption, `kill`): the iteration in progress finishes and is checkpointed, though
-    the periodic checkpoint is far off; the exit status says which signal; resume continues from that iteration."""
-    sig = signal.SIGTERM
+SMALL_SB3 = ["ppo=sb3", *SMALL[1:], "env.compile=false"]
+"""SMALL with Stable-Baselines3's PPO."""
+
+
+@pytest.mark.parametrize("recipe, sig", [("torchrl", signal.SIGTERM), ("sb3", signal.SIGTERM),
+                                         ("sb3", signal.SIGINT)])
+def test_sigterm_ends_the_iteration_with_a_checkpoint_and_resume_continues(tmp_path, recipe, sig):
+    """SIGTERM (a scheduler's pre-emption, `kill`) or Ctrl-C, to either trainer: the iteration in progress
+    finishes and is checkpointed, though the periodic checkpoint is far off; the exit status says which signal;
+    resume continues from that iteration."""
+    if recipe == "sb3":
+        pytest.importorskip("stable_baselines3")
     run_dir = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "train.py", *SMALL, "ppo.total_frames=100000",
+    small = SMALL if recipe == "torchrl" else SMALL_SB3
+    proc = subprocess.Popen([sys.executable, "train.py", *small, "ppo.total_frames=100000",
                              "ppo.checkpoint_every=1000", f"hydra.run.dir={run_dir}"], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     frames_csv = run_dir / "logs" / "csv" / "scalars" / "frames.csv"

@@ -28,6 +28,7 @@ import torch
 
 from ..config import build_task
 from ..errors import ConfigError
+from ..files import make_folder
 from ..settings import from_dict, whole_number
 from ..training import checkpoint as ckpt_io
 
@@ -185,17 +186,23 @@ class SB3Trainer:
 
     # --- training ----------------------------------------------------------------------------------------------
     def train(self, progress: bool = True, on_iteration=None) -> dict:
-        """Train until total_frames; returns the last iteration's metrics."""
+        """Train until total_frames, or until a stop signal (SIGTERM, Ctrl-C; `stopped_by`) ends the iteration in
+        progress, as the default trainer does: the rollout being collected is finished and SB3's update on it runs,
+        then the checkpoint is written at that boundary (before any step of the next rollout) and learn() is left at
+        the next step. Returns the last iteration's metrics."""
         from stable_baselines3.common.callbacks import BaseCallback
 
         from ..training.logs import RunLogger
         from ..training.ppo import _progress
+        from ..training.stop import StopRequest
+
+        self.stopped_by = None
 
         remaining = self.ppo.total_frames - self.frames
         if remaining <= 0:
             log.info("nothing to do: %d frames already trained", self.frames)
             return {}
-        self.run_dir.mkdir(parents=True, exist_ok=True)
+        make_folder(self.run_dir, parents=True)
         logger = RunLogger(self.run_dir, first_iteration=self.iteration)
         bar = _progress(self.ppo.total_frames, self.frames, progress)
         trainer = self
@@ -203,18 +210,27 @@ class SB3Trainer:
         class Iteration(BaseCallback):
             """Per-rollout statistics; logs an iteration once SB3's update that follows it has run."""
 
-            def __init__(self):
+            def __init__(self, stop: StopRequest):
                 super().__init__()
+                self.stop = stop
+                self.stopping = False
+                """True once the checkpoint at a stop has been written: learn() is left at the next step."""
                 self.pending: dict | None = None
                 self.last: dict = {}
                 self.t = time.perf_counter()
 
             def _on_rollout_start(self) -> None:
-                self.flush()
+                saved = self.flush()
+                if self.stop.requested and not self.stopping:
+                    if not saved:
+                        trainer.save()
+                    self.stopping = True
                 self.rewards, self.reached, self.destroyed, self.silence, self.step_reward = [], [], [], [], []
                 self.t = time.perf_counter()
 
             def _on_step(self) -> bool:
+                if self.stopping:  # this step of the next rollout is dropped: the checkpoint is before it
+                    return False
                 infos, dones = self.locals["infos"], self.locals["dones"]
                 self.silence.append(float(np.mean([i["silence"] for i in infos])))
                 self.step_reward.append(float(np.mean(trainer.env.get_original_reward())))
@@ -240,10 +256,11 @@ class SB3Trainer:
                 }
                 self.t = time.perf_counter()
 
-            def flush(self) -> None:
-                """Log the pending rollout with the update that followed it, checkpoint, snapshot."""
+            def flush(self) -> bool:
+                """Log the pending rollout with the update that followed it, checkpoint, snapshot; True if the
+                periodic checkpoint was written."""
                 if self.pending is None:
-                    return
+                    return False
                 m = self.pending
                 self.pending = None
                 m["update_s"] = time.perf_counter() - self.t
@@ -257,23 +274,31 @@ class SB3Trainer:
                 m["frames"] = trainer.frames
                 m["fps"] = (trainer.frames - before) / max(m["collect_s"] + m["update_s"], 1e-9)
                 logger.log(trainer.iteration, m)
-                if trainer.iteration % trainer.ppo.checkpoint_every == 0:
+                saved = trainer.iteration % trainer.ppo.checkpoint_every == 0
+                if saved:
                     trainer.save()
                 for mark in trainer.ppo.snapshots:
                     if before < mark <= trainer.frames:
-                        trainer.save(trainer.run_dir / "snapshots" / f"checkpoint_{trainer.frames}.pt")
+                        folder = make_folder(trainer.run_dir / "snapshots")
+                        trainer.save(folder / f"checkpoint_{trainer.frames}.pt")
                 bar.update(trainer.frames - before)
                 bar.set_postfix(reward=f"{m['episode_reward']:.0f}", success=f"{m['success_rate']:.0%}",
                                 destroyed=f"{m['destruction_rate']:.0%}", fps=f"{m['fps']:.0f}")
                 self.last = m
                 if on_iteration is not None:
                     on_iteration(trainer, m)
+                return saved
 
-        cb = Iteration()
-        # SB3 rounds up to whole rollouts, as the torchrl trainer does
-        self.model.learn(remaining, callback=cb, reset_num_timesteps=False)
-        cb.flush()
-        bar.close()
-        self.save()
-        logger.close()
+        try:
+            with StopRequest() as stop:
+                cb = Iteration(stop)
+                # SB3 rounds up to whole rollouts, as the torchrl trainer does
+                self.model.learn(remaining, callback=cb, reset_num_timesteps=False)
+            self.stopped_by = stop.signum
+            if not cb.stopping:  # else the checkpoint at the stop is written, and SB3 has counted one step more
+                cb.flush()
+                self.save()
+        finally:
+            bar.close()
+            logger.close()
         return cb.last

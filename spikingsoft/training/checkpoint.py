@@ -3,14 +3,13 @@ run that wants them."""
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import torch
 
 from ..errors import ConfigError
+from ..files import remove_stale_temps, save_torch, write_atomic  # noqa: F401  (write_atomic, remove_stale_temps: re-exported)
 
 FILENAME = "checkpoint.pt"
 REQUIRED = ("identity", "config", "actor")
@@ -18,36 +17,9 @@ REQUIRED = ("identity", "config", "actor")
 
 
 def save_atomic(obj: Any, path: str | Path) -> Path:
-    """torch.save to a temp file in the same folder, fsync, then rename over `path`: never a half-written file."""
-    return write_atomic(path, lambda tmp: torch.save(obj, tmp))
-
-
-def write_atomic(path: str | Path, write: Callable[[str], Any]) -> Path:
-    """`write(temp_path)` (any writer that takes a file name, e.g. SB3's model.save), fsync, then rename the temp
-    file, in the same folder, over `path`; a failed write leaves `path` as it was and no temp file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def remove_stale_temps(folder: str | Path) -> int:
-    """Delete the temp files a killed `write_atomic` left behind (`.<name>.<random>.tmp`: the real files are never
-    touched); returns the count."""
-    n = 0
-    for f in Path(folder).glob(".*.tmp"):
-        f.unlink(missing_ok=True)
-        n += 1
-    return n
+    """torch.save to a temp file in the same folder, fsync, then rename over `path`: never a half-written file; a
+    failed write raises WriteError (files.save_torch). The folder must exist."""
+    return save_torch(obj, path)
 
 
 def resolve(path: str | Path) -> Path:

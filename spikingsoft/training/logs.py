@@ -3,15 +3,24 @@
 Layout in the run folder: `logs/csv/scalars/<metric>.csv` (rows `iteration,value`), `logs/tensorboard/`, and
 `training_curves.png`. On resume, rows logged after the checkpoint's iteration (by a run that was killed before
 it checkpointed again) are dropped, so every curve stays single-valued.
+
+The logs never stop a training: a backend whose write fails (a full disk) says so in one line and logs no more in
+this call of train(), the rows it wrote before stay, and a row it wrote in part (the disk filled mid-row) is
+skipped by the readers below. The checkpoint write that follows on a full disk is what ends the run.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import shutil
 from pathlib import Path
 
 from torchrl.record.loggers import CSVLogger, TensorboardLogger
+
+from ..files import reason, save_figure, write_text
+
+log = logging.getLogger(__name__)
 
 CURVES = ("episode_reward", "success_rate", "destruction_rate", "silence_rate", "fps")
 
@@ -27,17 +36,37 @@ class RunLogger:
             shutil.rmtree(self.dir / "tensorboard", ignore_errors=True)
         self.csv = CSVLogger("csv", log_dir=str(self.dir))
         self.tb = TensorboardLogger("tensorboard", log_dir=str(self.dir))
+        self.failed: set[str] = set()
+        """The backends ("csv", "tensorboard") whose writes failed: they log no more."""
 
     def log(self, iteration: int, metrics: dict) -> None:
-        for k, v in metrics.items():
-            if isinstance(v, (int, float)) and math.isfinite(v):
-                self.csv.log_scalar(k, float(v), step=iteration)
-                self.tb.log_scalar(k, float(v), step=iteration)
+        for name, backend in (("csv", self.csv), ("tensorboard", self.tb)):
+            if name in self.failed:
+                continue
+            try:
+                for k, v in metrics.items():
+                    if isinstance(v, (int, float)) and math.isfinite(v):
+                        backend.log_scalar(k, float(v), step=iteration)
+            except OSError as e:
+                self._failed(name, e)
+
+    def _failed(self, name: str, e: OSError) -> None:
+        self.failed.add(name)
+        log.warning("the %s logs in %s could not be written (%s): training goes on without them", name, self.dir,
+                    reason(e, self.dir))
 
     def close(self) -> None:
         for f in self.csv.experiment.files.values():
-            f.close()
-        self.tb.experiment.flush()
+            try:
+                f.close()
+            except OSError as e:
+                if "csv" not in self.failed:
+                    self._failed("csv", e)
+        try:
+            self.tb.experiment.flush()
+        except OSError as e:
+            if "tensorboard" not in self.failed:
+                self._failed("tensorboard", e)
 
 
 def truncate(csv_dir: Path, last_iteration: int) -> None:
@@ -45,20 +74,28 @@ def truncate(csv_dir: Path, last_iteration: int) -> None:
     if not csv_dir.is_dir():
         return
     for f in csv_dir.glob("*.csv"):
-        rows = [r for r in f.read_text().splitlines() if r and int(r.split(",")[0]) <= last_iteration]
-        tmp = f.with_suffix(".tmp")
-        tmp.write_text("".join(r + "\n" for r in rows))
-        tmp.replace(f)
+        rows = [f"{i},{v}" for i, v in parse_rows(f.read_text()) if i <= last_iteration]
+        write_text(f, "".join(r + "\n" for r in rows))
+
+
+def parse_rows(text: str) -> list[tuple[int, float]]:
+    """The (iteration, value) rows of a scalar CSV; a last row without its newline (cut short: the disk filled
+    mid-row) and any row that does not parse are skipped."""
+    out = []
+    lines = text.split("\n")
+    for r in lines[:-1]:  # each whole row ends in a newline: the last piece is empty, or a row cut short
+        a, _, b = r.partition(",")
+        try:
+            out.append((int(a), float(b)))
+        except ValueError:
+            continue
+    return out
 
 
 def read_scalars(run_dir: str | Path) -> dict[str, list[tuple[int, float]]]:
     """{metric: [(iteration, value), ...]} from a run folder's CSV logs."""
     d = Path(run_dir) / "logs" / "csv" / "scalars"
-    out = {}
-    for f in sorted(d.glob("*.csv")):
-        rows = [r.split(",") for r in f.read_text().splitlines() if r]
-        out[f.stem] = [(int(a), float(b)) for a, b in rows]
-    return out
+    return {f.stem: parse_rows(f.read_text()) for f in sorted(d.glob("*.csv"))}
 
 
 def plot_curves(run_dir: str | Path, out: str | Path | None = None) -> Path:
@@ -81,6 +118,8 @@ def plot_curves(run_dir: str | Path, out: str | Path | None = None) -> Path:
         ax.grid(alpha=0.3)
     fig.tight_layout()
     out = Path(out) if out else Path(run_dir) / "training_curves.png"
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
+    try:
+        save_figure(fig, out, dpi=100)
+    finally:
+        plt.close(fig)
     return out

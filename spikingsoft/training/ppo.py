@@ -32,6 +32,7 @@ from ..config import build_task, snake_config, to_dict
 from ..resources import check_memory
 from ..env import SnakeEnv
 from ..errors import ConfigError
+from ..files import make_folder
 from ..settings import from_dict, whole_number
 from . import checkpoint as ckpt_io
 from .networks import DISTRIBUTIONS, INITS, OBS_NORMS, make_actor_critic
@@ -277,6 +278,16 @@ class Trainer:
             "rng": {"torch": torch.get_rng_state(), "task": self.task.generator.get_state()},
         }
 
+    def checkpoint_bytes(self) -> int:
+        """The size of one checkpoint of this run, bytes (serialised in memory; before the first update, with room
+        for Adam's two moments, which it does not hold yet)."""
+        import io
+
+        buf = io.BytesIO()
+        torch.save(self.state(), buf)
+        moments = 0 if self.optim.state else 2 * self.flat.numel() * self.flat.element_size()
+        return buf.tell() + moments
+
     def save(self) -> Path:
         return ckpt_io.save_atomic(self.state(), self.run_dir / ckpt_io.FILENAME)
 
@@ -284,7 +295,8 @@ class Trainer:
         """Keep snapshots/checkpoint_<frames>.pt for each ppo.snapshots mark this iteration passed."""
         for mark in self.ppo.snapshots:
             if frames_before < mark <= self.frames:
-                ckpt_io.save_atomic(self.state(), self.run_dir / "snapshots" / f"checkpoint_{self.frames}.pt")
+                folder = make_folder(self.run_dir / "snapshots")
+                ckpt_io.save_atomic(self.state(), folder / f"checkpoint_{self.frames}.pt")
 
     def _restore(self, ck: dict) -> None:
         self.actor.load_state_dict(ck["actor"])
@@ -321,18 +333,21 @@ class Trainer:
     def _train(self, progress: bool, on_iteration, remaining: int) -> dict:
         from .logs import RunLogger
 
+        make_folder(self.run_dir, parents=True)
         logger = RunLogger(self.run_dir, first_iteration=self.iteration)
         collector = Collector(self.env, self.policy, frames_per_batch=self.frames_per_batch,
                               total_frames=-(-remaining // self.frames_per_batch) * self.frames_per_batch,
                               auto_register_policy_transforms=False)
         bar = _progress(self.ppo.total_frames, self.frames, progress)
-        with StopRequest() as stop:
-            metrics = self._iterate(collector, logger, bar, on_iteration, stop)
-        self.stopped_by = stop.signum
-        collector.shutdown()
-        bar.close()
-        self.save()
-        logger.close()
+        try:
+            with StopRequest() as stop:
+                metrics = self._iterate(collector, logger, bar, on_iteration, stop)
+            self.stopped_by = stop.signum
+            self.save()
+        finally:  # a failed write (files.WriteError) ends the run here too
+            collector.shutdown()
+            bar.close()
+            logger.close()
         return metrics
 
     def _iterate(self, collector, logger, bar, on_iteration, stop: StopRequest) -> dict:

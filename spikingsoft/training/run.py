@@ -10,7 +10,8 @@ from omegaconf import DictConfig
 
 from ..cli import explicit_overrides
 from ..config import set_threads, to_dict
-from ..errors import ConfigError
+from ..errors import ConfigError, WriteError
+from ..files import warn_if_short
 from ..settings import whole_number
 from . import checkpoint as ckpt_io
 
@@ -42,6 +43,32 @@ def make_trainer(cfg: dict, run_dir: Path, resume: dict | None = None):
     from .ppo import Trainer
 
     return Trainer(cfg, run_dir, resume=resume)
+
+
+LOG_BYTES_PER_ITERATION = 3000
+"""CSV and TensorBoard rows of one iteration, bytes (about 20 metrics, with room to spare)."""
+
+
+def planned_bytes(trainer, stop_at: int | None = None) -> int:
+    """About how many bytes the rest of a training writes: the checkpoint and its temp copy while it is rewritten,
+    one snapshot a mark still ahead, the logs' rows and the curves PNG (a `ppo=sb3` checkpoint, its SB3 model and
+    normaliser counted as 1 MB)."""
+    p = trainer.ppo
+    end = p.total_frames if stop_at is None else min(stop_at, p.total_frames)
+    ck = trainer.checkpoint_bytes() if hasattr(trainer, "checkpoint_bytes") else 1_000_000
+    marks = sum(trainer.frames < m <= end for m in p.snapshots)
+    iterations = max(0, end - trainer.frames) // trainer.frames_per_batch + 1
+    return ck * (2 + marks) + iterations * LOG_BYTES_PER_ITERATION + 200_000
+
+
+def last_intact(run_dir: Path) -> str:
+    """Where a run that stopped on a failed write can continue from, as the end of that sentence."""
+    try:
+        frames = ckpt_io.load(run_dir)["frames"]
+    except ConfigError:
+        return "no checkpoint of this run was written yet: free space, then start it again."
+    return (f"the last intact checkpoint is {run_dir / ckpt_io.FILENAME} ({frames} frames): free space, then "
+            f"continue with: python train.py resume={run_dir}")
 
 
 def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
@@ -77,10 +104,14 @@ def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
     if stop_at is not None and trainer.cfg["ppo"].get("trainer", "torchrl") != "torchrl":
         raise ConfigError(f"stop_at={stop_at} is for ppo=torchrl; with ppo={trainer.cfg['ppo']['trainer']} set "
                           "ppo.total_frames instead (its learning-rate schedule then ends there).")
-    trainer.train(progress=progress, **({} if stop_at is None else {"stop_at": stop_at}))
     from .logs import plot_curves
 
-    png = plot_curves(run_dir)
+    warn_if_short(run_dir, planned_bytes(trainer, stop_at), "this training's checkpoints, snapshots and logs")
+    try:
+        trainer.train(progress=progress, **({} if stop_at is None else {"stop_at": stop_at}))
+        png = plot_curves(run_dir)
+    except WriteError as e:
+        raise WriteError(f"{str(e).rstrip('.')}; {last_intact(run_dir)}") from e
     print(f"checkpoint: {run_dir / ckpt_io.FILENAME}\ncurves: {png}\nlogs: {run_dir / 'logs'}")
     stopped = getattr(trainer, "stopped_by", None)
     if stopped is not None:
