@@ -162,7 +162,9 @@ def make_folder(folder: str | Path, parents: bool = False) -> Path:
     try:
         folder.mkdir(parents=parents, exist_ok=True)
     except OSError as e:
-        raise WriteError(f"could not create {folder}: {reason(e, folder.parent)}.") from e
+        why = (f"{folder.parent} no longer exists" if e.errno == errno.ENOENT and not folder.parent.is_dir()
+               else reason(e, folder.parent))
+        raise WriteError(f"could not create {folder}: {why}.") from e
     return folder
 
 

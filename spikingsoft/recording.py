@@ -31,13 +31,12 @@ absent.
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from .files import write_atomic
+from .files import put_bytes, write_atomic
 
 APP_ID = "spikingsoft"
 SNAKE_RADIUS = 0.25
@@ -169,16 +168,25 @@ def _blueprint(rrb, controller: str, ranges: dict[str, tuple[float, float]] | No
 
 
 def write_episode(path: str | Path, ep: dict, recording_id: str,
-                  ranges: dict[str, tuple[float, float]] | None = None) -> None:
-    """One episode trace (evaluation._episode_trace) as one recording in its own .rrd file, with a default blueprint
-    whose plot ranges are `ranges` (panel_ranges; default: fitted to this episode)."""
-    # Rerun's writer logs its own error when the disk fills; verify_rrd finds the file cut short and says so
-    os.environ.setdefault("RUST_LOG", "re_sdk::recording_stream=off")
+                  ranges: dict[str, tuple[float, float]] | None = None) -> Path:
+    """One episode trace (evaluation._episode_trace) as one recording in its own .rrd file, written atomically and
+    checked by Rerun's reader (files.write_atomic, verify_rrd), with a default blueprint whose plot ranges are
+    `ranges` (panel_ranges; default: fitted to this episode)."""
+    data = episode_rrd(ep, recording_id, ranges)
+    return write_atomic(path, lambda tmp: put_bytes(tmp, data), verify=verify_rrd)
+
+
+def episode_rrd(ep: dict, recording_id: str, ranges: dict[str, tuple[float, float]] | None = None) -> bytes:
+    """The .rrd bytes of one episode's recording (write_episode), encoded in memory: Rerun's own file writer does
+    not raise when the disk fills (and once hung in disconnect() after its writer thread failed on a file size
+    limit), so the bytes are written by `files.put_bytes`, whose errors keep their errno."""
     import rerun as rr
     import rerun.blueprint as rrb
 
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
-    rec.save(str(path), default_blueprint=_blueprint(rrb, ep["controller"], ranges or panel_ranges(ep)))
+    stream = rec.binary_stream()
+    rec.send_blueprint(_blueprint(rrb, ep["controller"], ranges or panel_ranges(ep)), make_active=False,
+                       make_default=True)
     m = ep["torque"].shape[1]
     seg_names = [f"segment {s}" for s in range(m)]
     t_body = ep["body_time"]
@@ -215,7 +223,9 @@ def write_episode(path: str | Path, ep: dict, recording_id: str,
         rec.send_columns(f"signals/{key}", indexes=[t_step], columns=rr.Scalars.columns(scalars=ep[key]))
     outcome = "touched the target" if ep["success"] else "did not reach the target"
     rec.log("episode", rr.TextLog(f"{recording_id}: target ({tx:.2f}, {ty:.2f}); {outcome}"), static=True)
+    data = stream.read(flush=True) or b""
     rec.disconnect()
+    return data + (stream.read(flush=False) or b"")  # whatever disconnect() still encoded (the footer, if late)
 
 
 def rerun_cli() -> list[str]:
@@ -255,7 +265,7 @@ class Recorder:
         for index, ep in episodes:
             final = self.folder / episode_file(self.label, index)
             rid = final.stem.removeprefix("recording_")
-            write_atomic(final, lambda tmp: write_episode(tmp, ep, recording_id=rid, ranges=ranges), verify=verify_rrd)
+            write_episode(final, ep, recording_id=rid, ranges=ranges)
             out.append(final)
         return out
 

@@ -1,0 +1,189 @@
+"""A full disk or a failed write: one sentence, a non-zero exit code, no temp file, no broken file under a final
+name; a training that filled the disk resumes once there is room; a reader never sees a half-written checkpoint.
+
+Faults are injected without root: a file size limit (RLIMIT_FSIZE; CPython ignores SIGXFSZ, so a write past the
+limit fails with EFBIG, as on a quota), or `spikingsoft.files.put_bytes` replaced by one that writes half its
+payload and raises ENOSPC from its Nth call on (tests/fill_disk.py).
+"""
+
+import json
+import os
+import re
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from rerun.chunk import RrdReader
+
+from spikingsoft.errors import WriteError
+from spikingsoft import files
+from spikingsoft.recording import verify_rrd
+from spikingsoft.training import checkpoint as ckpt_io
+from spikingsoft.training.logs import parse_rows, read_scalars
+
+ROOT = Path(__file__).resolve().parent.parent
+FILL = Path(__file__).resolve().parent / "fill_disk.py"
+SMALL = ["ppo=smoke", "num_envs=4", "env.control_hz=20", "ppo.steps_per_env=4", "ppo.time_limit=0.4",
+         "ppo.minibatch_size=8", "ppo.epochs=1", "threads=1"]
+
+
+def run(script: str, args: list[str], fail_after: int | None = None, fsize: int | None = None, timeout=300):
+    """python SCRIPT ARGS in the project, its payload writes failing from call `fail_after` + 1 on, or every file
+    limited to `fsize` bytes."""
+    env = {**os.environ, "HYDRA_FULL_ERROR": "0"}
+    cmd = [sys.executable, str(ROOT / script), *args]
+    if fail_after is not None:
+        env["FAIL_AFTER"] = str(fail_after)
+        cmd = [sys.executable, str(FILL), script, *args]
+
+    def limit():
+        if fsize is not None:
+            resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize))
+
+    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout, env=env, preexec_fn=limit)
+
+
+def last_line(r: subprocess.CompletedProcess) -> str:
+    return r.stderr.strip().splitlines()[-1]
+
+
+def temps(folder: Path) -> list[Path]:
+    return [p for p in folder.rglob("*") if p.name.endswith(".tmp")]
+
+
+def test_training_that_fills_the_disk_mid_run_ends_in_one_sentence_and_resumes(tmp_path):
+    run_dir = tmp_path / "run"
+    # smoke: a checkpoint every iteration (3 in all); payload writes 1-2 are the first two checkpoints, the third fails
+    r = run("train.py", [*SMALL, "ppo.total_frames=48", f"hydra.run.dir={run_dir}"], fail_after=2)
+    assert r.returncode == 1, r.stderr[-2000:]
+    assert "Traceback" not in r.stderr
+    assert last_line(r) == (
+        f"error: could not write {run_dir / 'checkpoint.pt'}: the disk is full (No space left on device); the last "
+        f"intact checkpoint is {run_dir / 'checkpoint.pt'} (32 frames): free space, then continue with: "
+        f"python train.py resume={run_dir}")
+    assert ckpt_io.load(run_dir)["frames"] == 32  # the one before the failed write, whole
+    assert not temps(run_dir)
+    r = run("train.py", [f"resume={run_dir}"])  # room again
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert ckpt_io.load(run_dir)["frames"] == 48
+    assert [i for i, _ in read_scalars(run_dir)["frames"]] == [1, 2, 3]
+    assert not temps(run_dir)
+
+
+def test_training_past_a_file_size_limit_ends_in_one_sentence(tmp_path):
+    run_dir = tmp_path / "run"
+    r = run("train.py", [*SMALL, "ppo.total_frames=32", f"hydra.run.dir={run_dir}"], fsize=50_000)
+    assert r.returncode == 1, r.stderr[-2000:]
+    assert "Traceback" not in r.stderr
+    assert last_line(r) == (
+        f"error: could not write {run_dir / 'checkpoint.pt'}: the file would exceed the file size limit (File too "
+        "large); no checkpoint of this run was written yet: free space, then start it again.")
+    assert not (run_dir / "checkpoint.pt").exists() and not temps(run_dir)
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory) -> Path:
+    run_dir = tmp_path_factory.mktemp("trained") / "run"
+    r = run("train.py", [*SMALL, "ppo.total_frames=16", f"hydra.run.dir={run_dir}"])
+    assert r.returncode == 0, r.stderr[-2000:]
+    return run_dir
+
+
+EVAL = ["episodes=3", "batch=3", "env.time_limit=2.0", "env.compile=false", "threads=1"]
+
+
+def test_evaluation_whose_recording_fills_the_disk_keeps_only_whole_files(tmp_path, small_run):
+    out = tmp_path / "eval"
+    r = run("evaluate.py", [f"checkpoint={small_run}", *EVAL, "record=3", f"hydra.run.dir={out}"], fsize=120_000)
+    assert r.returncode == 1, r.stderr[-2000:]
+    assert "Traceback" not in r.stderr
+    assert last_line(r) == (f"error: could not write {out / 'recording_dts_3x3_seed0_episode_00000.rrd'}: the file "
+                            "would exceed the file size limit (File too large).")
+    assert not temps(out)
+    for rrd in out.glob("*.rrd"):  # the ones written before the failure are whole
+        verify_rrd(rrd)
+    r = run("evaluate.py", [f"checkpoint={small_run}", *EVAL, "record=3", f"hydra.run.dir={out}"])  # room again
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert len(list(out.glob("*.rrd"))) == 3 and not temps(out)
+    for rrd in out.glob("*.rrd"):
+        verify_rrd(rrd)
+        assert RrdReader(rrd).blueprints()  # the default blueprint is in the file
+    assert json.loads((out / "metrics.json").read_text())["episodes"] == 3
+
+
+def test_evaluation_that_fills_the_disk_on_its_tables_leaves_no_broken_file(tmp_path, small_run):
+    out = tmp_path / "eval"
+    # payload writes: the episodes CSV (1), metrics.json (2, fails)
+    r = run("evaluate.py", [f"checkpoint={small_run}", *EVAL, f"hydra.run.dir={out}"], fail_after=1)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr[-2000:]
+    assert last_line(r) == f"error: could not write {out / 'metrics.json'}: the disk is full (No space left on device)."
+    assert not (out / "metrics.json").exists() and not temps(out)
+    assert len((out / "episodes_dts_3x3_seed0.csv").read_text().splitlines()) == 4  # header + 3 episodes, whole
+
+
+def test_a_reader_never_sees_a_half_written_checkpoint(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "train.py", *SMALL, "ppo.total_frames=1600", "ppo.checkpoint_every=1",
+                             f"hydra.run.dir={run_dir}"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    loads, frames = 0, set()
+    try:
+        deadline = time.time() + 300
+        while proc.poll() is None and time.time() < deadline:
+            if (run_dir / "checkpoint.pt").exists():
+                frames.add(ckpt_io.load(run_dir)["frames"])  # raises on a damaged file
+                loads += 1
+    finally:
+        proc.kill()
+        proc.wait()
+    assert loads >= 20 and len(frames) >= 5, (loads, frames)  # many loads, across many rewrites
+
+
+def test_write_atomic_reports_a_vanished_or_read_only_folder(tmp_path):
+    gone = tmp_path / "gone"
+    with pytest.raises(WriteError, match=re.escape(f"could not write {gone / 'x.json'}: the folder no longer exists.")):
+        files.write_text(gone / "x.json", "{}")
+    assert not gone.exists()  # not silently made again
+    with pytest.raises(WriteError, match=re.escape(f"could not create {gone / 'snapshots'}: {gone} no longer exists.")):
+        files.make_folder(gone / "snapshots")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        if os.access(ro, os.W_OK):  # root writes anywhere: nothing to check
+            return
+        with pytest.raises(WriteError, match="the folder may not be written"):
+            files.write_text(ro / "x.json", "{}")
+    finally:
+        ro.chmod(0o700)
+
+
+def test_a_failed_check_keeps_the_old_file_and_no_temp(tmp_path):
+    target = tmp_path / "recording.rrd"
+    target.write_bytes(b"old")
+    bad = tmp_path / "bad.rrd"
+    bad.write_bytes(b"\0" * 100)
+
+    def refuse(tmp):
+        verify_rrd(bad)
+
+    with pytest.raises(WriteError, match="the written file failed its check"):
+        files.write_atomic(target, lambda tmp: Path(tmp).write_bytes(b"new"), verify=refuse)
+    assert target.read_bytes() == b"old" and not temps(tmp_path)
+
+
+def test_a_log_row_cut_short_is_skipped_and_the_rows_before_it_stay():
+    assert parse_rows("1,0.5\n2,0.25\n3,0.") == [(1, 0.5), (2, 0.25)]
+    assert parse_rows("1,0.5\n2,x\n3,1.5\n") == [(1, 0.5), (3, 1.5)]
+
+
+def test_free_space_below_the_estimate_is_warned_in_one_line(tmp_path, caplog):
+    assert files.warn_if_short(tmp_path, 10 ** 18, "this test's files")
+    assert len(caplog.records) == 1 and caplog.records[0].getMessage().startswith(
+        f"{tmp_path} has ") and "less than the about 1000000000000 MB that this test's files will write" in \
+        caplog.records[0].getMessage()
+    assert not files.warn_if_short(tmp_path, 1, "this test's files")
