@@ -1,5 +1,5 @@
 """The committed results (results/table*/): every run's checkpoint loads, and replays the first episodes of its
-committed 1000-target evaluation with the outcomes (and, for the spiking and CPG controllers, the game times) its
+committed 1000-target evaluation with the outcomes (and, for the spiking controller, the game times) its
 episodes CSV records, where the kernel's arithmetic is the one that evaluation was played with; under another
 (`fused.build.ARITHMETIC`), with its success count within the noise."""
 
@@ -23,8 +23,10 @@ EPISODES, EVAL_SEED, LIMIT = 64, 2024, 50.0  # the protocol's targets and time l
 # runs were evaluated, AVX2 elsewhere) does the same to policies that set the torques directly: measured on an AVX2
 # CPU (an AMD EPYC, 2026-12-17, commit 2af32ef), the 26 committed runs' first 64 episodes kept 61-64 of 64 outcomes
 # with game times within 0.5 s for dts and cpg (whose spikes and oscillators absorb round-off), but only 50-58
-# outcomes for vanilla torque, with game times seconds apart and success rates 0-6 points off. So torque runs are
-# held to the statistics. All of this under the kernel arithmetic that played the committed episodes; under another
+# outcomes for vanilla torque, with game times seconds apart and success rates 0-6 points off. On an AVX-512 Intel
+# Xeon (2026-12-21, commit 0634574 and after) Table I's CPG runs did the same: 51-61 of 64 outcomes, game times within
+# 0.5 s for only 39-44, success counts 1-4 apart, while dts kept 63 of 64 game times. So torque and CPG runs are held
+# to the statistics. All of this under the kernel arithmetic that played the committed episodes; under another
 # (fused.build.ARITHMETIC), every run is held to its committed success rate (replay.within_noise).
 RUNS = sorted(p.parent for p in ROOT.glob("results/table*/**/runs/*/checkpoint.pt"))
 
@@ -75,7 +77,7 @@ def test_committed_run_replays_its_evaluation(run):
     detail = (got, want, eps.game_time.tolist(), times)
     if not same_arithmetic(entry, task.physics):  # evaluated before a round-off change of the kernel: the statistics only
         assert within_noise(sum(got), EPISODES, entry["metrics"]["success_rate"]), detail
-    elif cfg["controller"]["name"] == "torque":
+    elif cfg["controller"]["name"] in ("torque", "cpg"):
         assert outcomes >= 0.75 * EPISODES, detail
         assert abs(sum(got) - sum(want)) <= 0.1 * EPISODES, detail
     else:

@@ -198,7 +198,7 @@ class Trainer:
     """Builds everything from a resolved config dict and trains into `run_dir`."""
 
     def __init__(self, cfg: dict, run_dir: str | Path, resume: dict | None = None):
-        self.run_dir = Path(run_dir)
+        self.run_dir = make_folder(run_dir, parents=True)
         self.stopped_by: int | None = None
         """The signal that stopped the last train() call before total_frames (SIGTERM, SIGINT), else None."""
         self.ppo = PPOConfig.from_dict(cfg.get("ppo", {}), checkpoint=resume is not None)
