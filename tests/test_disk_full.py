@@ -51,6 +51,13 @@ def last_line(r: subprocess.CompletedProcess) -> str:
     return r.stderr.strip().splitlines()[-1]
 
 
+def ends_in(r: subprocess.CompletedProcess, sentence: str) -> None:
+    """The command failed (exit status 1) with `sentence` as its last line and no traceback."""
+    assert r.returncode == 1, r.stderr[-2000:]
+    assert "Traceback" not in r.stderr
+    assert last_line(r) == f"error: {sentence}"
+
+
 def temps(folder: Path) -> list[Path]:
     return [p for p in folder.rglob("*") if p.name.endswith(".tmp")]
 
@@ -59,12 +66,9 @@ def test_training_that_fills_the_disk_mid_run_ends_in_one_sentence_and_resumes(t
     run_dir = tmp_path / "run"
     # smoke: a checkpoint every iteration (3 in all); payload writes 1-2 are the first two checkpoints, the third fails
     r = run("train.py", [*SMALL, "ppo.total_frames=48", f"hydra.run.dir={run_dir}"], fail_after=2)
-    assert r.returncode == 1, r.stderr[-2000:]
-    assert "Traceback" not in r.stderr
-    assert last_line(r) == (
-        f"error: could not write {run_dir / 'checkpoint.pt'}: the disk is full (No space left on device); the last "
-        f"intact checkpoint is {run_dir / 'checkpoint.pt'} (32 frames): free space, then continue with: "
-        f"python train.py resume={run_dir}")
+    ends_in(r, f"could not write {run_dir / 'checkpoint.pt'}: the disk is full (No space left on device); the last "
+               f"intact checkpoint is {run_dir / 'checkpoint.pt'} (32 frames): free space, then continue with: "
+               f"python train.py resume={run_dir}")
     assert ckpt_io.load(run_dir)["frames"] == 32  # the one before the failed write, whole
     assert not temps(run_dir)
     r = run("train.py", [f"resume={run_dir}"])  # room again
@@ -77,11 +81,8 @@ def test_training_that_fills_the_disk_mid_run_ends_in_one_sentence_and_resumes(t
 def test_training_past_a_file_size_limit_ends_in_one_sentence(tmp_path):
     run_dir = tmp_path / "run"
     r = run("train.py", [*SMALL, "ppo.total_frames=32", f"hydra.run.dir={run_dir}"], fsize=50_000)
-    assert r.returncode == 1, r.stderr[-2000:]
-    assert "Traceback" not in r.stderr
-    assert last_line(r) == (
-        f"error: could not write {run_dir / 'checkpoint.pt'}: the file would exceed the file size limit (File too "
-        "large); no checkpoint of this run was written yet: free space, then start it again.")
+    ends_in(r, f"could not write {run_dir / 'checkpoint.pt'}: the file would exceed the file size limit (File too "
+               "large); no checkpoint of this run was written yet: free space, then start it again.")
     assert not (run_dir / "checkpoint.pt").exists() and not temps(run_dir)
 
 
@@ -99,10 +100,8 @@ EVAL = ["episodes=3", "batch=3", "env.time_limit=2.0", "env.compile=false", "thr
 def test_evaluation_whose_recording_fills_the_disk_keeps_only_whole_files(tmp_path, small_run):
     out = tmp_path / "eval"
     r = run("evaluate.py", [f"checkpoint={small_run}", *EVAL, "record=3", f"hydra.run.dir={out}"], fsize=120_000)
-    assert r.returncode == 1, r.stderr[-2000:]
-    assert "Traceback" not in r.stderr
-    assert last_line(r) == (f"error: could not write {out / 'recording_dts_3x3_seed0_episode_00000.rrd'}: the file "
-                            "would exceed the file size limit (File too large).")
+    ends_in(r, f"could not write {out / 'recording_dts_3x3_seed0_episode_00000.rrd'}: the file would exceed the file "
+               "size limit (File too large).")
     assert not temps(out)
     for rrd in out.glob("*.rrd"):  # the ones written before the failure are whole
         verify_rrd(rrd)
@@ -119,8 +118,7 @@ def test_evaluation_that_fills_the_disk_on_its_tables_leaves_no_broken_file(tmp_
     out = tmp_path / "eval"
     # payload writes: the episodes CSV (1), metrics.json (2, fails)
     r = run("evaluate.py", [f"checkpoint={small_run}", *EVAL, f"hydra.run.dir={out}"], fail_after=1)
-    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr[-2000:]
-    assert last_line(r) == f"error: could not write {out / 'metrics.json'}: the disk is full (No space left on device)."
+    ends_in(r, f"could not write {out / 'metrics.json'}: the disk is full (No space left on device).")
     assert not (out / "metrics.json").exists() and not temps(out)
     assert len((out / "episodes_dts_3x3_seed0.csv").read_text().splitlines()) == 4  # header + 3 episodes, whole
 
