@@ -13,11 +13,12 @@ is not copied onto itself: only its metrics.json is rewritten from the new evalu
 """
 
 import json
-import shutil
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from spikingsoft.errors import WriteError  # noqa: E402
+from spikingsoft.files import copy_file, make_folder, write_text  # noqa: E402
 from spikingsoft.training import checkpoint as ckpt_io  # noqa: E402
 from spikingsoft.training.logs import read_scalars  # noqa: E402
 
@@ -26,10 +27,10 @@ def main(argv: list[str]) -> None:
     out, ev, runs = Path(argv[0]), Path(argv[1]), argv[2:]
     summary = json.loads((ev / "metrics.json").read_text())
     by_ckpt = {str(Path(r["checkpoint"]).resolve().parent): r for r in summary["runs"] if r.get("checkpoint")}
-    (out / "evaluation").mkdir(parents=True, exist_ok=True)
+    make_folder(out / "evaluation", parents=True)
     for f in [ev / "table.md", ev / "metrics.json", *ev.glob("episodes_*.csv")]:
         if f.resolve() != (out / "evaluation" / f.name).resolve():
-            shutil.copy(f, out / "evaluation" / f.name)
+            copy_file(f, out / "evaluation" / f.name)
     for spec in runs:
         src, _, name = spec.partition("=")
         src = Path(src).resolve()
@@ -39,20 +40,24 @@ def main(argv: list[str]) -> None:
             sys.exit(f"collect.py: {src} is not among the checkpoints evaluated in {ev / 'metrics.json'}; "
                      f"evaluate it there first (evaluate.py \"checkpoint=[...,{src},...]\").")
         if dst.resolve() != src:
-            (dst / "logs" / "csv").mkdir(parents=True, exist_ok=True)
-            shutil.copy(src / "checkpoint.pt", dst / "checkpoint.pt")
-            shutil.copytree(src / "logs" / "csv" / "scalars", dst / "logs" / "csv" / "scalars", dirs_exist_ok=True)
+            scalars = make_folder(dst / "logs" / "csv" / "scalars", parents=True)
+            copy_file(src / "checkpoint.pt", dst / "checkpoint.pt")
+            for f in (src / "logs" / "csv" / "scalars").glob("*.csv"):
+                copy_file(f, scalars / f.name)
             for extra in ("training_curves.png", "sb3_model.zip", "vecnormalize.pkl"):  # SB3's: resume needs them
                 if (src / extra).exists():
-                    shutil.copy(src / extra, dst / extra)
+                    copy_file(src / extra, dst / extra)
         s = read_scalars(src)
         entry = dict(by_ckpt[str(src)])
         entry["frames"] = int(ckpt_io.load(src)["frames"])
         entry["training_seconds"] = sum(v for _, v in s.get("collect_s", [])) + sum(v for _, v in s.get("update_s", []))
-        (dst / "metrics.json").write_text(json.dumps(entry, indent=2) + "\n")
+        write_text(dst / "metrics.json", json.dumps(entry, indent=2) + "\n")
         print(f"{name}: {entry['frames']} frames, {entry['training_seconds'] / 60:.0f} min, "
               f"success {entry.get('metrics', {}).get('success_rate')}")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    try:
+        main(sys.argv[1:])
+    except WriteError as e:
+        sys.exit(f"collect.py: {e}")

@@ -122,6 +122,11 @@ def write_text(path: str | Path, text: str) -> Path:
     return write_bytes(path, text.encode())
 
 
+def copy_file(src: str | Path, dst: str | Path) -> Path:
+    """`src`'s bytes into `dst` atomically (a results folder's copy of a run's file)."""
+    return write_bytes(dst, Path(src).read_bytes())
+
+
 def save_torch(obj: Any, path: str | Path) -> Path:
     """torch.save(obj) into `path` atomically: serialised in memory first (checkpoints are a few MB at most), so
     that a full disk raises the OS's error rather than torch's zip writer's."""

@@ -19,6 +19,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from spikingsoft.config import build_task  # noqa: E402
 from spikingsoft.evaluation import checkpoint_policy, evaluation_targets  # noqa: E402
+from spikingsoft.files import write_text  # noqa: E402
 from spikingsoft.training import checkpoint as ckpt_io  # noqa: E402
 
 EVAL_SEED, LIMIT, C_T = 2024, 50.0, 0.1
@@ -65,7 +66,7 @@ def main(argv: list[str]) -> None:
     text = "\n".join(lines) + f"\n\n{a.episodes} episodes each (the first of the 1000 fixed targets, eval_seed " \
                               f"{EVAL_SEED}, {LIMIT:g} s), deterministic policy, torques of live snakes.\n"
     if a.out:
-        Path(a.out).write_text(text)
+        write_text(a.out, text)
     print(text)
 
 
