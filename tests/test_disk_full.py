@@ -185,3 +185,25 @@ def test_free_space_below_the_estimate_is_warned_in_one_line(tmp_path, caplog):
         f"{tmp_path} has ") and "less than the about 1000000000000 MB that this test's files will write" in \
         caplog.records[0].getMessage()
     assert not files.warn_if_short(tmp_path, 1, "this test's files")
+
+
+def test_training_logs_that_cannot_be_written_warn_once_and_do_not_stop_the_run(tmp_path, caplog, monkeypatch):
+    import errno
+
+    from spikingsoft.training.logs import RunLogger
+
+    logger = RunLogger(tmp_path, first_iteration=0)
+    logger.log(1, {"success_rate": 0.5})
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(logger.csv, "log_scalar", full)
+    logger.log(2, {"success_rate": 0.6})
+    logger.log(3, {"success_rate": 0.7})
+    logger.close()
+    warnings = [r.getMessage() for r in caplog.records if "could not be written" in r.getMessage()]
+    assert warnings == [f"the csv logs in {tmp_path / 'logs'} could not be written (the disk is full (No space left "
+                        "on device)): training goes on without them"]
+    assert read_scalars(tmp_path)["success_rate"] == [(1, 0.5)]  # the rows before the failure stay
+    assert "tensorboard" not in logger.failed
