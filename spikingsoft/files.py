@@ -99,10 +99,22 @@ def write_atomic(path: str | Path, write: Callable[[str], Any], verify: Callable
     except BaseException as e:
         if tmp is not None:
             Path(tmp).unlink(missing_ok=True)
-        if isinstance(e, (KeyboardInterrupt, SystemExit, WriteError)):
-            raise
+        if isinstance(e, WriteError) or not _is_write_failure(e, path.parent):
+            raise  # e.g. a writer's own bug: its traceback, not a sentence about the disk
         raise WriteError(f"could not write {path}: {reason(e, path.parent)}.") from e
     return path
+
+
+def _is_write_failure(e: BaseException, folder: Path) -> bool:
+    """Whether `e`, raised while writing into `folder`, is the disk's or the folder's doing: an OS error, a file
+    that failed its check, or any other error of a writer (torch's zip writer raises RuntimeError) when the folder
+    is gone or its disk all but full."""
+    if isinstance(e, (OSError, _FailedCheck)):
+        return True
+    if not isinstance(e, Exception):
+        return False  # KeyboardInterrupt, SystemExit
+    free = free_bytes(folder)
+    return not folder.is_dir() or (free is not None and free < LOW_SPACE)
 
 
 def put_bytes(tmp: str, data: bytes) -> None:

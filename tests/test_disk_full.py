@@ -207,3 +207,12 @@ def test_training_logs_that_cannot_be_written_warn_once_and_do_not_stop_the_run(
                         "on device)): training goes on without them"]
     assert read_scalars(tmp_path)["success_rate"] == [(1, 0.5)]  # the rows before the failure stay
     assert "tensorboard" not in logger.failed
+
+
+def test_a_writers_own_bug_keeps_its_traceback_and_leaves_no_temp(tmp_path):
+    def broken(tmp):
+        raise TypeError("a bug in the writer")
+
+    with pytest.raises(TypeError, match="a bug in the writer"):  # not a sentence about the disk
+        files.write_atomic(tmp_path / "x.json", broken)
+    assert not temps(tmp_path) and not (tmp_path / "x.json").exists()
