@@ -216,3 +216,24 @@ def test_a_writers_own_bug_keeps_its_traceback_and_leaves_no_temp(tmp_path):
     with pytest.raises(TypeError, match="a bug in the writer"):  # not a sentence about the disk
         files.write_atomic(tmp_path / "x.json", broken)
     assert not temps(tmp_path) and not (tmp_path / "x.json").exists()
+
+
+@pytest.mark.parametrize("code, words", [
+    ("ENOSPC", "the disk is full (No space left on device)"),
+    ("EDQUOT", "the disk quota is exceeded (Disk quota exceeded)"),
+    ("EFBIG", "the file would exceed the file size limit (File too large)"),
+    ("EROFS", "the folder is on a read-only filesystem"),
+    ("EACCES", "the folder may not be written (permission denied)"),
+])
+def test_each_failure_of_the_os_is_said_in_words(tmp_path, code, words):
+    import errno
+
+    n = getattr(errno, code)
+
+    def fail(tmp):
+        raise OSError(n, os.strerror(n), tmp)
+
+    with pytest.raises(WriteError) as e:
+        files.write_atomic(tmp_path / "metrics.json", fail)
+    assert str(e.value) == f"could not write {tmp_path / 'metrics.json'}: {words}."
+    assert not temps(tmp_path)
