@@ -237,3 +237,22 @@ def test_each_failure_of_the_os_is_said_in_words(tmp_path, code, words):
         files.write_atomic(tmp_path / "metrics.json", fail)
     assert str(e.value) == f"could not write {tmp_path / 'metrics.json'}: {words}."
     assert not temps(tmp_path)
+
+
+def test_a_run_folder_that_vanishes_mid_run_ends_in_one_sentence(tmp_path):
+    import shutil
+
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "train.py", *SMALL, "ppo.total_frames=100000", "ppo.checkpoint_every=5",
+                             f"hydra.run.dir={run_dir}"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.time() + 300
+    while time.time() < deadline and not (run_dir / "checkpoint.pt").exists():
+        time.sleep(0.2)
+    shutil.rmtree(run_dir)  # a cleaner, a full scratch purge, a mistaken rm -r
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 1 and "Traceback" not in err, err[-2000:]
+    assert err.strip().splitlines()[-1] == (
+        f"error: could not write the logs in {run_dir / 'logs'}: the run folder no longer exists; its checkpoints "
+        "went with it: start the run again.")
+    assert not run_dir.exists()  # not silently made again

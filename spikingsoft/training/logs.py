@@ -14,15 +14,40 @@ from __future__ import annotations
 import logging
 import math
 import shutil
+import threading
 from pathlib import Path
 
 from torchrl.record.loggers import CSVLogger, TensorboardLogger
 
+from ..errors import WriteError
 from ..files import reason, save_figure, write_text
 
 log = logging.getLogger(__name__)
 
 CURVES = ("episode_reward", "success_rate", "destruction_rate", "silence_rate", "fps")
+
+
+def _quiet_writer_thread_errors() -> None:
+    """TensorBoard writes from a thread of its own; a full disk or a vanished folder ends that thread with an OSError
+    that Python would print as a traceback. Such an error is logged as one line instead (its next write from the
+    training raises it again, and RunLogger.log stops logging to TensorBoard); any other thread error is left to the
+    hook that was there."""
+    previous = threading.excepthook
+    if getattr(previous, "_spikingsoft", False):
+        return
+
+    def hook(args) -> None:
+        tb, in_tensorboard = args.exc_traceback, False
+        while tb is not None:
+            in_tensorboard |= "tensorboard" in tb.tb_frame.f_code.co_filename
+            tb = tb.tb_next
+        if isinstance(args.exc_value, OSError) and in_tensorboard:
+            log.warning("the tensorboard logs could not be written (%s)", args.exc_value)
+            return
+        previous(args)
+
+    hook._spikingsoft = True
+    threading.excepthook = hook
 
 
 class RunLogger:
@@ -35,11 +60,14 @@ class RunLogger:
         if first_iteration == 0:
             shutil.rmtree(self.dir / "tensorboard", ignore_errors=True)
         self.csv = CSVLogger("csv", log_dir=str(self.dir))
+        _quiet_writer_thread_errors()
         self.tb = TensorboardLogger("tensorboard", log_dir=str(self.dir))
         self.failed: set[str] = set()
         """The backends ("csv", "tensorboard") whose writes failed: they log no more."""
 
     def log(self, iteration: int, metrics: dict) -> None:
+        if not self.dir.parent.is_dir():  # the loggers would make it again, and the checkpoints would follow them
+            raise WriteError(f"could not write the logs in {self.dir}: the run folder no longer exists.")
         for name, backend in (("csv", self.csv), ("tensorboard", self.tb)):
             if name in self.failed:
                 continue

@@ -63,6 +63,8 @@ def planned_bytes(trainer, stop_at: int | None = None) -> int:
 
 def last_intact(run_dir: Path) -> str:
     """Where a run that stopped on a failed write can continue from, as the end of that sentence."""
+    if not run_dir.is_dir():
+        return "its checkpoints went with it: start the run again."
     try:
         frames = ckpt_io.load(run_dir)["frames"]
     except ConfigError:
