@@ -1,0 +1,4 @@
+- snake=3x6
+- seed=200
+- stop_at=3000000
+- threads=1
