@@ -1,0 +1,5 @@
+- snake=3x6
+- ppo.lr=6.0e-4
+- seed=201
+- stop_at=3000000
+- threads=1
