@@ -255,7 +255,8 @@ class TargetReaching:
         cx, cy = self.cfg.target_center
         targets = torch.stack((cx + r * torch.cos(th), cy + r * torch.sin(th)))
         if self.cfg.behind_share > 0:
-            behind = torch.rand(n, generator=self.generator, dtype=self.dtype, device=self.device) < self.cfg.behind_share
+            u_behind = torch.rand(n, generator=self.generator, dtype=self.dtype, device=self.device)
+            behind = u_behind < self.cfg.behind_share
             targets[:, behind] = self._sample_behind(int(behind.sum()))
         return targets
 

@@ -77,7 +77,8 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", help="write the markdown here too")
     a = ap.parse_args(argv)
-    rows = [run_row(r) for r in sorted((HERE / "runs").glob("*_seed*")) if (HERE / "evaluation" / f"{r.name}_7").is_dir()]
+    runs = sorted((HERE / "runs").glob("*_seed*"))
+    rows = [run_row(r) for r in runs if (HERE / "evaluation" / f"{r.name}_7").is_dir()]
     pct = lambda v: f"{100 * v:.1f}%"  # noqa: E731
     md = ["| candidate | seed | validation 1e6 / 3e6 | x < 0 at 3e6 | training success 0.75-1e6 / 2.75-3e6 | found |",
           "|---|---|---|---|---|---|"]

@@ -9,7 +9,8 @@ from typing import Any
 import torch
 
 from ..errors import ConfigError
-from ..files import remove_stale_temps, save_torch, write_atomic  # noqa: F401  (write_atomic, remove_stale_temps: re-exported)
+# write_atomic and remove_stale_temps are re-exported: the trainers call them as checkpoint.*
+from ..files import remove_stale_temps, save_torch, write_atomic  # noqa: F401
 
 FILENAME = "checkpoint.pt"
 REQUIRED = ("identity", "config", "actor")
