@@ -35,10 +35,8 @@ def reason(e: BaseException, folder: str | Path) -> str:
     """Why a write into `folder` failed, in words: the disk is full, the folder is read-only or gone, or the OS's
     own message."""
     if isinstance(e, _FailedCheck):
-        free = free_bytes(folder)
-        if free is not None and free < LOW_SPACE:
-            return f"the disk is full ({free} bytes free) and the file was cut short"
-        return f"the written file failed its check ({e})"
+        why = _full_or_gone(folder)
+        return f"{why} and the file was cut short" if why else f"the written file failed its check ({e})"
     if isinstance(e, OSError) and e.errno is not None:
         if e.errno in FULL:
             return f"{FULL[e.errno]} ({os.strerror(e.errno)})"
@@ -49,12 +47,17 @@ def reason(e: BaseException, folder: str | Path) -> str:
         if e.errno == errno.ENOENT and not Path(folder).is_dir():
             return "the folder no longer exists"
         return e.strerror or str(e)
+    return _full_or_gone(folder) or f"{type(e).__name__}: {e}"
+
+
+def _full_or_gone(folder: str | Path) -> str | None:
+    """What the folder's own state says of a failed write: gone, or on a disk all but full (LOW_SPACE); else None."""
     if not Path(folder).is_dir():
         return "the folder no longer exists"
     free = free_bytes(folder)
     if free is not None and free < LOW_SPACE:
         return f"the disk is full ({free} bytes free)"
-    return f"{type(e).__name__}: {e}"
+    return None
 
 
 def _umask() -> int:
@@ -113,8 +116,7 @@ def _is_write_failure(e: BaseException, folder: Path) -> bool:
         return True
     if not isinstance(e, Exception):
         return False  # KeyboardInterrupt, SystemExit
-    free = free_bytes(folder)
-    return not folder.is_dir() or (free is not None and free < LOW_SPACE)
+    return _full_or_gone(folder) is not None
 
 
 def put_bytes(tmp: str, data: bytes) -> None:

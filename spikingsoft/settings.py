@@ -89,3 +89,10 @@ def whole_number(v: Any, name: str, minimum: int | None = None) -> int:
         bound = f" >= {minimum}" if minimum is not None else ""
         raise ConfigError(f"{name}={v!r} is not valid: it must be a whole number{bound}.")
     return v
+
+
+def share(v: Any, name: str, note: str = "") -> float:
+    """v as a share in [0, 1], refused in one sentence otherwise (`note`: said after the range, e.g. " (of ...)")."""
+    if not (isinstance(v, (int, float)) and 0.0 <= v <= 1.0):
+        raise ConfigError(f"{name}={v!r} is not valid: it must be a share in [0, 1]{note}.")
+    return float(v)

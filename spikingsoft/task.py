@@ -26,7 +26,7 @@ from torch import Tensor
 
 from .controllers import Controller
 from .errors import ConfigError
-from .settings import from_dict
+from .settings import from_dict, share
 from .physics import RodState, Snake, SnakeConfig, is_destroyed, substep
 from .physics.compiled import maybe_compiled
 from .physics.stepper import SimParams
@@ -85,8 +85,7 @@ class TaskConfig:
             v = getattr(self, k)
             if not (isinstance(v, (int, float)) and v > 0):
                 raise ConfigError(f"env.{k}={v!r} is not valid: it must be a positive number.")
-        if not (isinstance(self.behind_share, (int, float)) and 0.0 <= self.behind_share <= 1.0):
-            raise ConfigError(f"behind_share={self.behind_share!r} is not valid: it must be a share in [0, 1].")
+        share(self.behind_share, "behind_share")
         if self.behind_share > 0 and self.target_center[0] - self.target_radius >= 0:
             raise ConfigError(f"behind_share={self.behind_share} needs targets behind the start (x < 0), but the "
                               f"target disk (radius {self.target_radius} around {tuple(self.target_center)}) has "

@@ -24,11 +24,10 @@ from spikingsoft import files
 from spikingsoft.recording import verify_rrd
 from spikingsoft.training import checkpoint as ckpt_io
 from spikingsoft.training.logs import parse_rows, read_scalars
+from small_runs import SMALL
 
 ROOT = Path(__file__).resolve().parent.parent
 FILL = Path(__file__).resolve().parent / "fill_disk.py"
-SMALL = ["ppo=smoke", "num_envs=4", "env.control_hz=20", "ppo.steps_per_env=4", "ppo.time_limit=0.4",
-         "ppo.minibatch_size=8", "ppo.epochs=1", "threads=1"]
 
 
 def run(script: str, args: list[str], fail_after: int | None = None, fsize: int | None = None, timeout=300):

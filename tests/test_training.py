@@ -14,6 +14,7 @@ from spikingsoft.errors import ConfigError
 from spikingsoft.training import checkpoint as ckpt_io
 from spikingsoft.training.logs import read_scalars
 from spikingsoft.training.ppo import Trainer
+from small_runs import SMALL, SMALL_SB3
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -236,8 +237,6 @@ def run_train(args, cwd=ROOT, timeout=600, **popen):
                           timeout=timeout, env=env, **popen)
 
 
-SMALL = ["ppo=smoke", "num_envs=4", "env.control_hz=20", "ppo.steps_per_env=4", "ppo.time_limit=0.4",
-         "ppo.minibatch_size=8", "ppo.epochs=1", "threads=1"]
 
 
 def test_killed_run_resumes_from_its_last_checkpoint(tmp_path):
@@ -284,10 +283,6 @@ def test_stop_request_marks_the_first_signal_and_gives_the_second_back():
         assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
     finally:
         signal.signal(signal.SIGINT, inherited)
-
-
-SMALL_SB3 = ["ppo=sb3", *SMALL[1:], "env.compile=false"]
-"""SMALL with Stable-Baselines3's PPO."""
 
 
 @pytest.mark.parametrize("recipe, sig", [("torchrl", signal.SIGTERM), ("sb3", signal.SIGTERM),

@@ -28,7 +28,7 @@ import torch
 
 from ..config import build_task
 from ..errors import ConfigError
-from ..files import make_folder
+from ..files import make_folder, write_atomic
 from ..settings import from_dict, whole_number
 from ..training import checkpoint as ckpt_io
 
@@ -176,8 +176,8 @@ class SB3Trainer:
         from .policy import export_checkpoint
 
         if path is None:
-            ckpt_io.write_atomic(self.run_dir / MODEL, self.model.save)
-            ckpt_io.write_atomic(self.run_dir / NORM, self.env.save)
+            write_atomic(self.run_dir / MODEL, self.model.save)
+            write_atomic(self.run_dir / NORM, self.env.save)
         extra = {"iteration": self.iteration, "trainer": TRAINER,
                  "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(),
                          "task": self.task.generator.get_state()}}
@@ -185,17 +185,21 @@ class SB3Trainer:
                                  self.frames, extra=extra)
 
     # --- training ----------------------------------------------------------------------------------------------
-    def train(self, progress: bool = True, on_iteration=None) -> dict:
+    def train(self, progress: bool = True, on_iteration=None, stop_at: int | None = None) -> dict:
         """Train until total_frames, or until a stop signal (SIGTERM, Ctrl-C; `stopped_by`) ends the iteration in
         progress, as the default trainer does: the rollout being collected is finished and SB3's update on it runs,
         then the checkpoint is written at that boundary (before any step of the next rollout) and learn() is left at
-        the next step. Returns the last iteration's metrics."""
+        the next step. Returns the last iteration's metrics. `stop_at` is refused: SB3's schedule ends where learn()
+        is told to, so set ppo.total_frames instead."""
         from stable_baselines3.common.callbacks import BaseCallback
 
         from ..training.logs import RunLogger
         from ..training.ppo import _progress
         from ..training.stop import StopRequest
 
+        if stop_at is not None:
+            raise ConfigError(f"stop_at={stop_at} is for ppo=torchrl; with ppo={TRAINER} set ppo.total_frames "
+                              "instead (its learning-rate schedule then ends there).")
         self.stopped_by = None
 
         remaining = self.ppo.total_frames - self.frames

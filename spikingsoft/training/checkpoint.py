@@ -9,8 +9,7 @@ from typing import Any
 import torch
 
 from ..errors import ConfigError
-# write_atomic and remove_stale_temps are re-exported: the trainers call them as checkpoint.*
-from ..files import remove_stale_temps, save_torch, write_atomic  # noqa: F401
+from ..files import save_torch
 
 FILENAME = "checkpoint.pt"
 REQUIRED = ("identity", "config", "actor")

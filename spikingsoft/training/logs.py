@@ -84,17 +84,13 @@ class RunLogger:
                     reason(e, self.dir))
 
     def close(self) -> None:
-        for f in self.csv.experiment.files.values():
+        closers = [("csv", f.close) for f in self.csv.experiment.files.values()]
+        for name, close in closers + [("tensorboard", self.tb.experiment.flush)]:
             try:
-                f.close()
+                close()
             except OSError as e:
-                if "csv" not in self.failed:
-                    self._failed("csv", e)
-        try:
-            self.tb.experiment.flush()
-        except OSError as e:
-            if "tensorboard" not in self.failed:
-                self._failed("tensorboard", e)
+                if name not in self.failed:
+                    self._failed(name, e)
 
 
 def truncate(csv_dir: Path, last_iteration: int) -> None:

@@ -33,7 +33,7 @@ from ..resources import check_memory
 from ..env import SnakeEnv
 from ..errors import ConfigError
 from ..files import make_folder
-from ..settings import from_dict, whole_number
+from ..settings import from_dict, share, whole_number
 from . import checkpoint as ckpt_io
 from .networks import DISTRIBUTIONS, INITS, OBS_NORMS, make_actor_critic
 from .flat_params import flatten_parameters
@@ -154,9 +154,7 @@ class PPOConfig:
         if not (isinstance(c.log_std_init, (int, float)) and -5.0 <= c.log_std_init <= 5.0):
             raise ConfigError(f"ppo.log_std_init={c.log_std_init!r} is not valid: it must be a number in [-5, 5] "
                               "(the natural log of the initial action std).")
-        if not (isinstance(c.behind_share, (int, float)) and 0.0 <= c.behind_share <= 1.0):
-            raise ConfigError(f"ppo.behind_share={c.behind_share!r} is not valid: it must be a share in [0, 1] (of "
-                              "training targets drawn behind the start).")
+        share(c.behind_share, "ppo.behind_share", " (of training targets drawn behind the start)")
         if c.obs_norm not in OBS_NORMS:
             raise ConfigError(f"ppo.obs_norm={c.obs_norm!r} is not valid; accepted: {', '.join(OBS_NORMS)}.")
         if not 0 <= c.lr_min <= c.lr_max or (c.lr_schedule == "kl" and c.lr_min == 0):
@@ -333,7 +331,6 @@ class Trainer:
     def _train(self, progress: bool, on_iteration, remaining: int) -> dict:
         from .logs import RunLogger
 
-        make_folder(self.run_dir, parents=True)
         logger = RunLogger(self.run_dir, first_iteration=self.iteration)
         collector = Collector(self.env, self.policy, frames_per_batch=self.frames_per_batch,
                               total_frames=-(-remaining // self.frames_per_batch) * self.frames_per_batch,

@@ -11,7 +11,7 @@ from omegaconf import DictConfig
 from ..cli import explicit_overrides
 from ..config import set_threads, to_dict
 from ..errors import ConfigError, WriteError
-from ..files import warn_if_short
+from ..files import remove_stale_temps, warn_if_short
 from ..settings import whole_number
 from . import checkpoint as ckpt_io
 
@@ -94,7 +94,7 @@ def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
         if "ppo.total_frames" in over:  # the one setting a resume may change: train for longer
             run_cfg["ppo"]["total_frames"] = c["ppo"]["total_frames"]
         run_dir = Path(ck["path"]).parent
-        ckpt_io.remove_stale_temps(run_dir)
+        remove_stale_temps(run_dir)
         # threads: this command's if given, else the run's own (not the default recipe's: ppo=sb3 sets 1)
         set_threads(run_cfg | ({"threads": c["threads"]} if "threads" in over else {}))
         trainer = make_trainer(run_cfg, run_dir, resume=ck)
@@ -103,14 +103,11 @@ def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
         run_dir = Path(output_dir)
         set_threads(c)
         trainer = make_trainer(c, run_dir)
-    if stop_at is not None and trainer.cfg["ppo"].get("trainer", "torchrl") != "torchrl":
-        raise ConfigError(f"stop_at={stop_at} is for ppo=torchrl; with ppo={trainer.cfg['ppo']['trainer']} set "
-                          "ppo.total_frames instead (its learning-rate schedule then ends there).")
     from .logs import plot_curves
 
     warn_if_short(run_dir, planned_bytes(trainer, stop_at), "this training's checkpoints, snapshots and logs")
     try:
-        trainer.train(progress=progress, **({} if stop_at is None else {"stop_at": stop_at}))
+        trainer.train(progress=progress, stop_at=stop_at)
         png = plot_curves(run_dir)
     except WriteError as e:
         raise WriteError(f"{str(e).rstrip('.')}; {last_intact(run_dir)}") from e
