@@ -7,6 +7,7 @@ Keys (all batch first, (num_envs, ...)):
 | `action` | (B, A) | the controller's action, bounded (dts: (μ_s, σ_s) in [-3.25, 3.25]; torque: Γ_s; cpg: tonic inputs) |
 | `observation` | (B, 2·(m·n+1) + k) | target − node x, target − node y, then the controller's k extra values |
 | `head_distance`, `silence`, `active_substeps`, `game_time`, `time` | (B, 1) | head-target distance (m); fraction of silent (substep, segment) pairs among the substeps played in the step; substeps played before a touch or destruction froze the snake; time of first touch (s); episode time (s) |
+| `effort`, `work` | (B, 1) | sum of \|Γ_s\| over the (substep, segment) pairs played in the step (N·m); absolute work of the segment torques in the step (J, `LoopState.work`) |
 | `reached`, `destroyed` | (B, 1) bool | |
 | `target` | (B, 2) | |
 | `node_positions` | (B, m·n+1, 3) | lab frame |

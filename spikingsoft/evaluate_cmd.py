@@ -124,10 +124,11 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["episode", "target_x", "target_y", "success", "game_time", "total_reward", "silence", "destroyed",
-                "closest"])
+                "closest", "torque_mean", "work", "spikes"])
     for i in range(len(eps.success)):
+        spikes = "" if eps.spikes is None else int(eps.spikes[i])
         w.writerow([i, *eps.target[i], int(eps.success[i]), eps.game_time[i], eps.total_reward[i], eps.silence[i],
-                    int(eps.destroyed[i]), eps.closest[i]])
+                    int(eps.destroyed[i]), eps.closest[i], eps.torque_mean[i], eps.work[i], spikes])
     episodes_csv = out_dir / f"episodes_{label}.csv"
     write_text(episodes_csv, buf.getvalue())
     snake = run_cfg["snake"]

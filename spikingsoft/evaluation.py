@@ -5,6 +5,12 @@ Per episode (README, "Where the paper is vague"):
 - game time: the time of the first touch, or the limit;
 - total reward: the sum of the per-step rewards over the episode;
 - silence rate: the fraction of (substep, segment) pairs with zero torque over the episode.
+
+Beside them, what the policy spends (not in the paper):
+- mean |torque|: the mean of |Γ_s| over the (substep, segment) pairs played, N·m;
+- work: the absolute work of the segment torques over the episode, J: the sum over played substeps and segments of
+  |Γ_s (ω_first − ω_last)·z| dt, ω taken at the end of each substep (`LoopState.work`);
+- spikes (spiking controllers only): the (substep, segment) pairs at which the neuron fired, i.e. gave ±C_t.
 A method's row gives the success rate and the mean ± std over episodes of the others; several training seeds of
 one method give mean ± std across seeds (the paper's Tables I and II).
 """
@@ -20,6 +26,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from .paper import EFFORT_HEADER, EFFORT_KEYS, effort_cells
 from .task import TargetReaching
 
 Policy = Callable[[Tensor], Tensor]
@@ -40,9 +47,17 @@ class Episodes:
     closest: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """(E,) the head's closest approach to the target, m, sampled at env-step ends (the touch itself for a
     success): a failure with a small one is a near miss."""
+    torque_mean: np.ndarray | None = None
+    """(E,) mean |Γ_s| over the episode's played (substep, segment) pairs, N·m."""
+    work: np.ndarray | None = None
+    """(E,) absolute work of the segment torques over the episode, J."""
+    spikes: np.ndarray | None = None
+    """(E,) spike count of the episode (the (substep, segment) pairs with a spike); None for a controller that
+    does not spike."""
 
     def metrics(self) -> dict:
-        return episode_metrics(self.success, self.game_time, self.total_reward, self.silence, self.destroyed)
+        return episode_metrics(self.success, self.game_time, self.total_reward, self.silence, self.destroyed,
+                               self.torque_mean, self.work, self.spikes)
 
 
 def run_label(controller: str, snake: str, seed, policy: str = "trained") -> str:
@@ -51,12 +66,14 @@ def run_label(controller: str, snake: str, seed, policy: str = "trained") -> str
     return f"{controller}_{snake}_seed{seed}" + ("_sampled" if policy == "sampled" else "")
 
 
-def episode_metrics(success, game_time, total_reward, silence, destroyed) -> dict:
-    """The paper's metrics of a set of episodes (numpy arrays (E,)): rates in [0, 1], times in s."""
+def episode_metrics(success, game_time, total_reward, silence, destroyed, torque_mean=None, work=None,
+                    spikes=None) -> dict:
+    """The paper's metrics of a set of episodes (numpy arrays (E,)): rates in [0, 1], times in s; then the effort
+    figures given (mean |Γ| N·m, work J, spikes: mean and std over episodes)."""
     n = len(success)
     if n == 0:
         raise ValueError("no episodes")
-    return {
+    out = {
         "episodes": int(n),
         "success_rate": float(np.mean(success)),
         "game_time_mean": float(np.mean(game_time)), "game_time_std": float(np.std(game_time)),
@@ -64,6 +81,10 @@ def episode_metrics(success, game_time, total_reward, silence, destroyed) -> dic
         "silence_rate": float(np.mean(silence)), "silence_rate_std": float(np.std(silence)),
         "destruction_rate": float(np.mean(destroyed)),
     }
+    for key, v in (("torque", torque_mean), ("work", work), ("spikes", spikes)):
+        if v is not None:
+            out[f"{key}_mean"], out[f"{key}_std"] = float(np.mean(v)), float(np.std(v))
+    return out
 
 
 def evaluation_targets(n: int, seed: int, center=(4.0, 0.0), radius: float = 8.0) -> Tensor:
@@ -80,7 +101,10 @@ def run_episodes(task: TargetReaching, policy: Policy, targets: Tensor, record: 
     """Play one episode per target (2, E), `task.num_envs` at a time; the first `record` episodes are traced and
     handed to on_record(episode_index, episode_trace) as numpy arrays."""
     E, B = targets.shape[1], task.num_envs
-    out = {k: [] for k in ("success", "game_time", "total_reward", "silence", "destroyed", "closest")}
+    keys = ("success", "game_time", "total_reward", "silence", "destroyed", "closest", "torque_mean", "work", "spikes")
+    out = {k: [] for k in keys}
+    m = task.snake.segments
+    spiking = getattr(task.controller, "spiking", False)
     limit = task.max_steps * task.step_seconds
     for start in range(0, E, B):
         k = min(B, E - start)
@@ -94,6 +118,9 @@ def run_episodes(task: TargetReaching, policy: Policy, targets: Tensor, record: 
         ret = torch.zeros(B, dtype=torch.float64, device=task.device)
         silent = torch.zeros(B, dtype=torch.float64, device=task.device)
         played_total = torch.zeros(B, dtype=torch.float64, device=task.device)
+        effort = torch.zeros(B, dtype=torch.float64, device=task.device)
+        work = torch.zeros(B, dtype=torch.float64, device=task.device)
+        spikes = torch.zeros(B, dtype=torch.float64, device=task.device)
         done = torch.zeros(B, dtype=torch.bool, device=task.device)
         closest = task.head_distance().double()
         while not bool(done[:k].all()):
@@ -103,6 +130,9 @@ def run_episodes(task: TargetReaching, policy: Policy, targets: Tensor, record: 
             played = torch.where(live, r.info["active_substeps"].double(), 0.0)
             silent += r.info["silence"].double() * played
             played_total += played
+            effort += torch.where(live, r.info["effort"].double(), 0.0)
+            work += torch.where(live, r.info["work"].double(), 0.0)
+            spikes += (played * m * (1.0 - r.info["silence"].double())).round()  # non-zero torques: spikes
             if trace_idx is not None:
                 traces.append({**r.info["trace"], "reward": r.reward[trace_idx], "live": live[trace_idx],
                                "head_distance": r.info["head_distance"][trace_idx]})
@@ -117,12 +147,17 @@ def run_episodes(task: TargetReaching, policy: Policy, targets: Tensor, record: 
         out["silence"].append((silent / played_total.clamp(min=1))[:k].cpu().numpy())
         out["destroyed"].append(task.destroyed[:k].cpu().numpy())
         out["closest"].append(closest[:k].cpu().numpy())
+        out["torque_mean"].append((effort / (played_total * m).clamp(min=1))[:k].cpu().numpy())
+        out["work"].append(work[:k].cpu().numpy())
+        out["spikes"].append(spikes[:k].cpu().numpy())
         if on_record is not None and traces:
             for j, env_i in enumerate(rec_idx):
                 on_record(start + env_i, _episode_trace(traces, j, task, batch_targets[:, env_i], success[env_i]))
         if progress is not None:
             progress(k)
     cat = {k: np.concatenate(v) for k, v in out.items()}
+    if not spiking:
+        cat["spikes"] = None
     return Episodes(**cat, target=targets.T.cpu().numpy())
 
 
@@ -190,6 +225,7 @@ def checkpoint_policy(task: TargetReaching, ck: dict, sample: bool = False) -> P
 def aggregate(runs: list[dict]) -> dict:
     """Mean ± std across runs (seeds) of each metric; runs are `Episodes.metrics()` dicts."""
     keys = ("success_rate", "game_time_mean", "total_reward_mean", "silence_rate", "destruction_rate")
+    keys += tuple(k for k in EFFORT_KEYS if all(k in r for r in runs))
     out = {"seeds": len(runs)}
     for k in keys:
         vals = [r[k] for r in runs]
@@ -199,10 +235,12 @@ def aggregate(runs: list[dict]) -> dict:
 
 
 def table(rows: list[tuple[str, dict]], first_column: str) -> str:
-    """A Markdown table in the paper's layout. rows: (label, metrics) with either one run's metrics (± over
-    episodes) or `aggregate`d metrics (± across seeds)."""
+    """A Markdown table in the paper's layout, then the effort columns (`effort_cells`) when a row has them.
+    rows: (label, metrics) with either one run's metrics (± over episodes) or `aggregate`d metrics (± across
+    seeds)."""
+    effort = any("torque_mean" in m for _, m in rows)
     head = f"| {first_column} | Success Rate ↑ | Game Time (s) ↓ | Total Reward ↑ | Silence Rate ↑ |"
-    lines = [head, "|---|---|---|---|---|"]
+    lines = [head + (EFFORT_HEADER if effort else ""), "|---|---|---|---|---|" + ("---|" * 3 if effort else "")]
     for label, m in rows:
         if "seeds" in m:
             sr = f"{m['success_rate']:.2%} ± {m['success_rate_seed_std']:.2%}"
@@ -214,5 +252,6 @@ def table(rows: list[tuple[str, dict]], first_column: str) -> str:
             gt = f"{m['game_time_mean']:.2f} ± {m['game_time_std']:.2f}"
             tr = f"{m['total_reward_mean']:.2f} ± {m['total_reward_std']:.2f}"
             si = f"{m['silence_rate']:.2%} ± {m['silence_rate_std']:.2%}"
-        lines.append(f"| {label} | {sr} | {gt} | {tr} | {si} |")
+        extra = "".join(f" {c} |" for c in effort_cells(m)) if effort else ""
+        lines.append(f"| {label} | {sr} | {gt} | {tr} | {si} |{extra}")
     return "\n".join(lines) + "\n"

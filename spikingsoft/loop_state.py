@@ -28,3 +28,9 @@ class LoopState(NamedTuple):
     """(B,) (substep, segment) pairs with zero torque in this env step."""
     torque: Tensor
     """(m, B) the last substep's torques, N·m."""
+    effort: Tensor
+    """(B,) sum of |Γ_s| over the (substep, segment) pairs played in this env step, N·m."""
+    work: Tensor
+    """(B,) the absolute work of the segment torques in this env step, J: the sum over played substeps and
+    segments of |Γ_s (ω_first - ω_last)·z| dt (`physics.forcing.segment_power`), with ω the angular velocity at
+    the end of the substep (a right Riemann sum of the integral of |Γ·ω| dt)."""

@@ -38,6 +38,26 @@ TABLE2 = {
 }
 PAPER = {"table1": ("Algorithm", TABLE1), "table2": ("Snake Size", TABLE2)}
 
+EFFORT_KEYS = ("torque_mean", "work_mean", "spikes_mean")
+"""The effort figures of `episode_metrics`, each with its `_std` over episodes (and `_seed_std` once aggregated):
+mean |Γ| (N·m), work (J) and spike count per episode."""
+
+
+def effort_cells(m: dict) -> tuple[str, str, str]:
+    """The effort columns of one row's metrics (mean |Γ| N·m, work J, spikes per episode), '-' where absent:
+    mean ± std across seeds for aggregated metrics, else ± over episodes."""
+    cells = []
+    for key, fmt in (("torque_mean", "{:.4f}"), ("work_mean", "{:.3f}"), ("spikes_mean", "{:.0f}")):
+        if key not in m:
+            cells.append("-")
+            continue
+        sd = m.get(key + "_seed_std") if "seeds" in m else m.get(key.removesuffix("_mean") + "_std")
+        cells.append(fmt.format(m[key]) + ("" if sd is None else " ± " + fmt.format(sd)))
+    return tuple(cells)
+
+
+EFFORT_HEADER = " Mean \\|Γ\\| (N·m) | Work (J) | Spikes |"
+
 
 def _pm(value: float, spread: float | None, pct: bool) -> str:
     f = (lambda v: f"{v:.2f}%") if pct else (lambda v: f"{v:.2f}")
@@ -74,7 +94,8 @@ def _row_key(which: str, row: dict) -> str:
 
 
 def compare(which: str, metrics_files: list[str | Path]) -> str:
-    """Markdown: each paper row with ours beneath it (seeds, success, game time, reward, silence)."""
+    """Markdown: each paper row with ours beneath it (seeds, success, game time, reward, silence, then the effort
+    columns when our evaluations have them)."""
     first, paper = PAPER[which]
     ours: dict[str, dict] = {}
     source: dict[str, str | Path] = {}
@@ -88,23 +109,27 @@ def compare(which: str, metrics_files: list[str | Path]) -> str:
                 raise SystemExit(f"error: {source[key]} and {f} both hold the row {key!r}: evaluate that row's "
                                  "runs together (evaluate.py \"checkpoint=[...]\") and give its metrics.json once.")
             ours[key], source[key] = row["metrics"], f
-    lines = [f"| {first} | | training seeds | Success Rate ↑ | Game Time (s) ↓ | Total Reward ↑ | Silence Rate ↑ |",
-             "|---|---|---|---|---|---|---|"]
+    effort = any("torque_mean" in m for m in ours.values())  # evaluations since the effort figures came
+    lines = [f"| {first} | | training seeds | Success Rate ↑ | Game Time (s) ↓ | Total Reward ↑ | Silence Rate ↑ |"
+             + (EFFORT_HEADER if effort else ""), "|---|---|---|---|---|---|---|" + ("---|" * 3 if effort else "")]
+    more = lambda cells: "".join(f" {c} |" for c in cells) if effort else ""
     for label, (sr, gt, tr, si) in paper.items():
         lines.append(f"| {label} | paper | 5 | {_pm(*sr, True)} | {_pm(*gt, False)} | {_pm(*tr, False)} | "
-                     f"{_pm(si[0], si[1], True)} |")
+                     f"{_pm(si[0], si[1], True)} |" + more(("not reported",) * 3))
         keys = sorted((k for k in ours if k.startswith(label)), key=lambda k: (k != label, k))
         if not keys:
-            lines.append(f"| | **ours** | - | not run | | | |")
+            lines.append("| | **ours** | - | not run | | | |" + (" |" * 3 if effort else ""))
         for key in keys:  # the row itself, then its variants ("Vanilla with PPO (torque_limit=50)", sampled actions)
             o_sr, o_gt, o_tr, o_si, seeds = _ours(ours[key])
             variant = key[len(label):].strip(" ,")
             first = f" {variant} " if variant else " "
             lines.append(f"|{first}| **ours** | {seeds if label != 'Random action' else '-'} | {o_sr} | {o_gt} | "
-                         f"{o_tr} | {o_si} |")
+                         f"{o_tr} | {o_si} |" + more(effort_cells(ours[key])))
     notes = "; ".join(f"{e} episodes, eval_seed={s}, {t:g} s limit" for e, s, t in sorted(episodes))
+    effort_note = (" Effort (not in the paper): mean |Γ| over the played (substep, segment) pairs, the torques' "
+                   "absolute work per episode and the spikes per episode (evaluate.py's metrics)." if effort else "")
     return "\n".join(lines) + f"\n\nOurs: {notes}; ± is the std across training seeds where a row has several, " \
-                              "else over episodes. The paper's ± is across its five seeds.\n"
+                              "else over episodes. The paper's ± is across its five seeds." + effort_note + "\n"
 
 
 def curve(metrics_files: list[str | Path]) -> tuple[str, str]:

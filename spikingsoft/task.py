@@ -29,6 +29,7 @@ from .errors import ConfigError
 from .settings import from_dict, share
 from .physics import RodState, Snake, SnakeConfig, is_destroyed, substep
 from .physics.compiled import maybe_compiled
+from .physics.forcing import segment_power
 from .physics.stepper import SimParams
 from .loop_state import LoopState
 
@@ -113,10 +114,13 @@ def control_substep(ls: LoopState, prep: tuple[Tensor, ...], target: Tensor, sim
     rod = RodState.where(keep, ls.rod, new)
     ctrl = tuple(torch.where(keep, a, b) for a, b in zip(ls.ctrl, ctrl))
     live = (~frozen).to(ls.silent.dtype)
+    power = segment_power(rod, sim.placement, gamma, sim.torque_axis).abs().sum(0)
     return LoopState(
         rod=rod, ctrl=ctrl, destroyed=ls.destroyed | bad, reached=ls.reached | reach,
         active=ls.active + live, silent=ls.silent + (gamma == 0).to(live.dtype).sum(0) * live,
         torque=torch.where(frozen, ls.torque, gamma),
+        effort=ls.effort + torch.where(frozen, 0.0, gamma.abs().sum(0)),
+        work=ls.work + torch.where(frozen, 0.0, power * sim.dt),
     )
 
 
@@ -182,6 +186,10 @@ class TargetReaching:
         self.game_time = torch.zeros(B, dtype=dtype, device=self.device)
         self.silence = torch.zeros(B, dtype=dtype, device=self.device)
         self.active = torch.zeros(B, dtype=dtype, device=self.device)
+        self.effort = torch.zeros(B, dtype=dtype, device=self.device)
+        """(B,) sum of |Γ_s| over the (substep, segment) pairs played in the last env step, N·m."""
+        self.work = torch.zeros(B, dtype=dtype, device=self.device)
+        """(B,) absolute work of the segment torques in the last env step, J (`LoopState.work`)."""
         self.torque = torch.zeros(m, B, dtype=dtype, device=self.device)
         self.reset()
 
@@ -292,7 +300,7 @@ class TargetReaching:
             new_t = self.sample_targets(k) if targets is None else targets.to(self.target)
             self.target = self.target.clone()
             self.target[:, mask] = new_t
-            for name in ("steps", "game_time", "silence", "active"):
+            for name in ("steps", "game_time", "silence", "active", "effort", "work"):
                 setattr(self, name, torch.where(mask, 0, getattr(self, name)))
             self.destroyed = self.destroyed & ~mask
             self.reached = self.reached & ~mask
@@ -318,7 +326,8 @@ class TargetReaching:
             action = torch.nan_to_num(action, nan=0.0)  # a NaN action must not reach the physics
         self.prep = prep = self.controller.prepare(action)
         zero = torch.zeros(self.num_envs, dtype=self.dtype, device=self.device)
-        ls = LoopState(self.rod, self.ctrl, self.destroyed, self.reached, zero, zero.clone(), self.torque)
+        ls = LoopState(self.rod, self.ctrl, self.destroyed, self.reached, zero, zero.clone(), self.torque, zero.clone(),
+                       zero.clone())
         sim, snake, ctrl, r = self.snake.params, self.snake, self.controller, self.cfg.success_radius
         reached_before = self.reached
         tr: dict[str, list[Tensor]] | None = {} if trace is not None else None
@@ -338,7 +347,7 @@ class TargetReaching:
                 done += n
                 if tr is not None:
                     self._trace(tr, ls, prep, trace, done, trace_every, signal_every)
-        self.rod, self.ctrl, self.destroyed, self.reached, active, silent, self.torque = ls
+        self.rod, self.ctrl, self.destroyed, self.reached, active, silent, self.torque, self.effort, self.work = ls
         dt = self.snake.cfg.dt
         newly = self.reached & ~reached_before
         self.game_time = torch.where(newly, self.steps * self.step_seconds + active * dt, self.game_time)
@@ -395,6 +404,8 @@ class TargetReaching:
             "target": self.target.T,
             "silence": self.silence,
             "active_substeps": self.active,
+            "effort": self.effort,
+            "work": self.work,
             "torque": self.torque.T,
             "reached": self.reached,
             "destroyed": self.destroyed,

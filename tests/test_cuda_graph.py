@@ -32,7 +32,7 @@ def _setup(B=5, device="cpu"):
     g = torch.Generator(device=device).manual_seed(0)
     a = torch.rand(B, task.action_dim, generator=g, dtype=torch.float64, device=device) * 6.5 - 3.25
     z = torch.zeros(B, dtype=torch.float64, device=device)
-    ls = LoopState(task.rod, task.ctrl, task.destroyed, task.reached, z, z.clone(), task.torque)
+    ls = LoopState(task.rod, task.ctrl, task.destroyed, task.reached, z, z.clone(), task.torque, z.clone(), z.clone())
     step = lambda ls, prep, target: _bound_step(control_substep, task.snake.params, task.snake, task.controller,
                                                 0.25, True, ls, prep, target)
     return task, task.controller.prepare(a), ls, step

@@ -46,6 +46,16 @@ def test_aggregate_and_table_layout():
     assert md.splitlines()[0] == "| Algorithm | Success Rate ↑ | Game Time (s) ↓ | Total Reward ↑ | Silence Rate ↑ |"
     assert md.splitlines()[2] == ("| SpikingSoft controller with PPO | 85.00% ± 5.00% | 19.00 ± 1.00 | "
                                   "-850.00 ± 50.00 | 25.00% ± 5.00% |")
+    # with the effort figures: three more columns, '-' where a row has none (an evaluation from before them)
+    a.update(torque_mean=0.07, work_mean=10.0, spikes_mean=70000.0)
+    b.update(torque_mean=0.08, work_mean=12.0, spikes_mean=80000.0)
+    before = {k: v for k, v in a.items() if k not in ("torque_mean", "work_mean", "spikes_mean")}
+    assert "torque_mean" not in aggregate([before, b])  # a seed evaluated before the effort figures: none for the row
+    agg2 = aggregate([a, b])
+    md = table([("SpikingSoft controller with PPO", agg2), ("Random action", agg)], "Algorithm").splitlines()
+    assert md[0].endswith("| Silence Rate ↑ | Mean \\|Γ\\| (N·m) | Work (J) | Spikes |")
+    assert md[2].endswith("| 25.00% ± 5.00% | 0.0750 ± 0.0050 | 11.000 ± 1.000 | 75000 ± 5000 |")
+    assert md[3].endswith("| 25.00% ± 5.00% | - | - | - |")
 
 
 def test_episode_metrics_on_scripted_episodes():
@@ -62,6 +72,8 @@ def test_episode_metrics_on_scripted_episodes():
     assert eps.destroyed.tolist() == [False, True, False]
     assert eps.game_time[0] == pytest.approx(k_star * 1e-3) and eps.game_time[1:].tolist() == [1.0, 1.0]
     assert eps.silence[2] == 1.0 and eps.silence[0] == 0.0  # zero torque everywhere / never zero
+    assert eps.torque_mean[0] == pytest.approx(0.1, rel=1e-12) and eps.torque_mean[2] == 0.0  # |Γ| by hand
+    assert eps.work[0] > 0 and eps.work[2] == 0.0 and eps.spikes is None  # the torque controller does not spike
     assert eps.total_reward[1] < -5000
     # the idle snake lies still: two steps of -l² with l = 9
     assert eps.total_reward[2] == pytest.approx(-2 * 81.0, rel=1e-6)
@@ -148,7 +160,15 @@ def test_evaluate_checkpoint_writes_table_metrics_and_recording(trained_run, tmp
     assert m["runs"][0]["physics"] == f"fused-{ARITHMETIC}"
     assert (out / "table.md").read_text().startswith("| Algorithm |")
     rows = (out / "episodes_dts_3x3_seed0.csv").read_text().splitlines()
-    assert len(rows) == 4 and rows[0].endswith(",destroyed,closest")
+    assert len(rows) == 4 and rows[0].endswith(",destroyed,closest,torque_mean,work,spikes")
+    header = rows[0].split(",")
+    for row in rows[1:]:  # dts: every non-zero torque is a spike of C_t = 0.1 N·m
+        e = dict(zip(header, row.split(",")))
+        assert float(e["torque_mean"]) == pytest.approx(0.1 * (1 - float(e["silence"])), rel=1e-5)
+        assert float(e["work"]) > 0 and int(e["spikes"]) > 0
+    run_m = m["runs"][0]["metrics"]
+    assert {"torque_mean", "torque_std", "work_mean", "work_std", "spikes_mean", "spikes_std"} <= set(run_m)
+    assert (out / "table.md").read_text().splitlines()[0].endswith("| Mean \\|Γ\\| (N·m) | Work (J) | Spikes |")
     # the recordings: one file per recorded episode, whole episodes in columns
     from rerun.chunk import RrdReader
 

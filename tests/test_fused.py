@@ -30,7 +30,8 @@ def make(controller="dts", dtype="float64", B=37, snake=(3, 3), friction=True, s
     destroyed = task.destroyed.clone()
     destroyed[1] = True
     z = torch.zeros(B, dtype=task.dtype)
-    return task, prep, target, LoopState(rod, task.ctrl, destroyed, task.reached, z, z.clone(), task.torque)
+    return task, prep, target, LoopState(rod, task.ctrl, destroyed, task.reached, z, z.clone(), task.torque, z.clone(),
+                                                z.clone())
 
 
 def reference(task, ls, prep, target, k, freeze_reached=True):
@@ -48,6 +49,9 @@ def assert_close(ref: LoopState, out: LoopState, tol: float):
     assert torch.equal(ref.destroyed, out.destroyed) and torch.equal(ref.reached, out.reached)
     assert torch.equal(ref.active, out.active) and torch.equal(ref.silent, out.silent)
     assert torch.equal(ref.torque, out.torque)
+    for name in ("effort", "work"):  # sums over segments: the order of the additions may differ
+        a, b = getattr(ref, name), getattr(out, name)
+        assert float(a.abs().max()) > 0 and float((a - b).abs().max()) <= tol * 10 * float(a.abs().max()), name
 
 
 @pytest.mark.parametrize("controller", ["dts", "torque", "cpg"])
@@ -94,6 +98,8 @@ def test_one_fused_call_of_k_substeps_equals_k_calls_of_one():
         step = fl.run(step, prep, target, 1)
     for a, b in zip((*once.rod, *once.ctrl, once.active, once.silent), (*step.rod, *step.ctrl, step.active, step.silent)):
         assert torch.equal(a, b)
+    for a, b in zip((once.effort, once.work), (step.effort, step.work)):  # sums, grouped differently
+        assert float((a - b).abs().max()) <= 1e-12 * float(a.abs().max())
 
 
 def test_threads_and_batch_position_do_not_change_a_rod():
@@ -104,7 +110,8 @@ def test_threads_and_batch_position_do_not_change_a_rod():
     for b in (2, 16, 36):
         pick = lambda t: t[..., b : b + 1].contiguous()
         alone_ls = LoopState(RodState(*(pick(t) for t in ls.rod)), tuple(pick(t) for t in ls.ctrl), pick(ls.destroyed),
-                             pick(ls.reached), pick(ls.active), pick(ls.silent), pick(ls.torque))
+                             pick(ls.reached), pick(ls.active), pick(ls.silent), pick(ls.torque),
+                             pick(ls.effort), pick(ls.work))
         task1 = build_task({"controller": {"name": "dts"}, "dtype": "float64", "num_envs": 1, "env": {"compile": False}})
         alone = FusedLoop(task1.snake, task1.controller, 0.25).run(
             alone_ls, tuple(pick(t) for t in prep), pick(target), 50, threads=1)
@@ -145,8 +152,8 @@ def test_fused_one_step_along_pyelastica_run():
         ref.gamma[:] = gamma
         ref.step(1)
         z = torch.zeros(1, dtype=torch.float64)
-        ls = LoopState(to_torch(st), (), torch.zeros(1, dtype=torch.bool), torch.zeros(1, dtype=torch.bool), z, z, 
-                       torch.zeros(3, 1, dtype=torch.float64))
+        ls = LoopState(to_torch(st), (), torch.zeros(1, dtype=torch.bool), torch.zeros(1, dtype=torch.bool), z, z,
+                       torch.zeros(3, 1, dtype=torch.float64), z, z)
         out = fl.run(ls, (torch.as_tensor(gamma)[:, None],), far, 1)
         worst = max(worst, max(max_errors(out.rod, ref.get_state()).values()))
     assert np.abs(states[-1]["x"] - states[0]["x"]).max() > 0.05
@@ -161,7 +168,7 @@ def test_fused_friction_off_long_run_agrees_with_pyelastica():
     f = travelling_wave(3)
     z = torch.zeros(1, dtype=torch.float64)
     ls = LoopState(task.snake.initial_state(1), (), torch.zeros(1, dtype=torch.bool), torch.zeros(1, dtype=torch.bool),
-                   z, z, torch.zeros(3, 1, dtype=torch.float64))
+                   z, z, torch.zeros(3, 1, dtype=torch.float64), z, z)
     far = torch.tensor([[100.0], [100.0]], dtype=torch.float64)
     for _ in range(20000):
         gamma = f(ref.time + 0.5e-3)

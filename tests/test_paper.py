@@ -114,3 +114,26 @@ def test_a_row_in_two_evaluations_is_one_sentence(tmp_path):
     with pytest.raises(SystemExit, match=r"^error: .*a\.json and .*b\.json both hold the row 'Random action': evaluate "
                                          r"that row's runs together"):
         main(["table1", str(a), str(b)])
+
+
+def test_effort_columns_follow_the_papers_when_ours_have_them(tmp_path):
+    two_seeds = {"seeds": 2, "success_rate": 0.8, "success_rate_seed_std": 0.05, "game_time_mean": 20.0,
+                 "game_time_mean_seed_std": 1.5, "total_reward_mean": -900.0, "total_reward_mean_seed_std": 50.0,
+                 "silence_rate": 0.3, "silence_rate_seed_std": 0.02, "torque_mean": 0.07, "torque_mean_seed_std": 0.002,
+                 "work_mean": 9.5, "work_mean_seed_std": 0.25, "spikes_mean": 70123.0, "spikes_mean_seed_std": 1500.0}
+    vanilla = random_metrics(0.95, 12.0, 5.0, -300.0, 100.0) | {"torque_mean": 2.5, "torque_std": 1.0,
+                                                               "work_mean": 40.0, "work_std": 8.0}
+    a = metrics_file(tmp_path, [{"row": "SpikingSoft controller with PPO", "metrics": two_seeds},
+                                {"row": "Vanilla with PPO (torque_limit=50)", "metrics": vanilla}])
+    md = compare("table1", [a]).splitlines()
+    assert md[0].endswith("| Silence Rate ↑ | Mean \\|Γ\\| (N·m) | Work (J) | Spikes |")
+    i = md.index("| SpikingSoft controller with PPO | paper | 5 | 87.60% ± 3.32% | 18.96 ± 12.15 | -843.81 ± 799.27 | "
+                 "28.48% ± 8.63% | not reported | not reported | not reported |")
+    assert md[i + 1] == ("| | **ours** | 2 | 80.00% ± 5.00% | 20.00 ± 1.50 | -900.00 ± 50.00 | 30.00% ± 2.00% | "
+                         "0.0700 ± 0.0020 | 9.500 ± 0.250 | 70123 ± 1500 |")
+    assert any(line.startswith("| (torque_limit=50) | **ours** |") and line.endswith("| 2.5000 ± 1.0000 | 40.000 ± 8.000 | - |")
+               for line in md)
+    assert "| | **ours** | - | not run | | | | | | |" in md  # CPG
+    # an evaluation from before the effort figures keeps the paper's columns only
+    old = metrics_file(tmp_path, [{"row": "Random action", "metrics": random_metrics(0.05)}], "old.json")
+    assert compare("table1", [old]).splitlines()[0].endswith("| Silence Rate ↑ |")

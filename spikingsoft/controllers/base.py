@@ -32,6 +32,8 @@ class Controller:
     name = "base"
     needs_deformation = False
     """Whether `torques` reads the segment deformation (the env skips computing it otherwise)."""
+    spiking = False
+    """Whether each non-zero torque is a neuron's spike (evaluation then counts spikes per episode)."""
 
     @property
     def action_dim(self) -> int:

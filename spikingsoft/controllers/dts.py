@@ -30,6 +30,7 @@ class DTSController(Controller):
 
     name = "dts"
     needs_deformation = True
+    spiking = True
 
     def __post_init__(self) -> None:
         if not self.tau > self.dt:

@@ -42,7 +42,8 @@ class _Buffers(ctypes.Structure):
     _fields_ = [("x", ctypes.c_void_p), ("v", ctypes.c_void_p), ("Q", ctypes.c_void_p), ("w", ctypes.c_void_p),
                 ("ctrl", ctypes.c_void_p * 4), ("prep", ctypes.c_void_p * 2), ("target", ctypes.c_void_p),
                 ("destroyed", ctypes.c_void_p), ("reached", ctypes.c_void_p), ("active", ctypes.c_void_p),
-                ("silent", ctypes.c_void_p), ("torque", ctypes.c_void_p)]
+                ("silent", ctypes.c_void_p), ("torque", ctypes.c_void_p),
+                ("effort", ctypes.c_void_p), ("work", ctypes.c_void_p)]
 
 
 def unsupported_reason(snake: Snake, controller: Controller) -> str | None:
@@ -138,8 +139,9 @@ class FusedLoop:
         target = target.to(dtype).contiguous()
         destroyed, reached = ls.destroyed.clone().contiguous(), ls.reached.clone().contiguous()
         active, silent, torque = own(ls.active), own(ls.silent), own(ls.torque)
+        effort, work = own(ls.effort), own(ls.work)
         B = rod.x.shape[-1]
-        for t in (*rod, *ctrl, *prep, target, active, silent, torque):
+        for t in (*rod, *ctrl, *prep, target, active, silent, torque, effort, work):
             assert t.shape[-1] == B and t.dtype == dtype
         io = _Buffers()
         io.x, io.v, io.Q, io.w = (_ptr(t) for t in rod)
@@ -149,6 +151,7 @@ class FusedLoop:
             io.prep[i] = _ptr(t)
         io.target, io.destroyed, io.reached = _ptr(target), _ptr(destroyed), _ptr(reached)
         io.active, io.silent, io.torque = _ptr(active), _ptr(silent), _ptr(torque)
+        io.effort, io.work = _ptr(effort), _ptr(work)
         p = _Params.from_buffer_copy(self.params)
         p.B, p.substeps = B, substeps
         threads = torch.get_num_threads() if threads is None else threads
@@ -165,4 +168,4 @@ class FusedLoop:
             codes = list(self._pool.map(lambda r: self.fn(pp, pio, *r), ranges))
         if any(codes):
             raise RuntimeError(f"the fused loop refused its arguments (codes {codes})")
-        return LoopState(rod, ctrl, destroyed, reached, active, silent, torque)
+        return LoopState(rod, ctrl, destroyed, reached, active, silent, torque, effort, work)

@@ -55,6 +55,8 @@ struct Buffers {
   void* active;        // (B,) substeps played
   void* silent;        // (B,) silent (substep, segment) pairs
   void* torque;        // (m, B) last torques
+  void* effort;        // (B,) sum of |gamma| over the (substep, segment) pairs played
+  void* work;          // (B,) sum over played substeps of sum_s |gamma_s (w_first - w_last) . z| dt
 };
 
 template <typename T>
@@ -471,15 +473,17 @@ struct Loop {
     for (int i = 0; i < nc; ++i) gather(c0 + i * m, io.ctrl[i], m, b0, cnt);
     for (int i = 0; i < np; ++i) gather(pr + i * m, io.prep[i], m, b0, cnt);
     gather(tq, io.torque, m, b0, cnt);
-    V tx, ty, act, sil;
+    V tx, ty, act, sil, eff, wrk;
     gather(&tx, io.target, 1, b0, cnt);
     gather(&ty, static_cast<const T*>(io.target) + B, 1, b0, cnt);
     gather(&act, io.active, 1, b0, cnt);
     gather(&sil, io.silent, 1, b0, cnt);
+    gather(&eff, io.effort, 1, b0, cnt);
+    gather(&wrk, io.work, 1, b0, cnt);
     V destroyed = mask_of(io.destroyed, b0, cnt);
     V reached = mask_of(io.reached, b0, cnt);
     const V pad = V(T(cnt)) <= lane_index();  // lanes beyond the batch: kept frozen
-    const V zero(T(0)), one(T(1)), r2(T(p.success_r2));
+    const V zero(T(0)), one(T(1)), r2(T(p.success_r2)), dtv(T(p.dt));
     const V all = zero == zero;
     const V hold = p.freeze_reached ? all : zero;  // reached lanes freeze only when the touch ends the episode
     const int64_t nstate = 6 * K + 12 * N;  // x, v, Q, w are contiguous in mem: x0 v0 Q0 w0
@@ -496,11 +500,21 @@ struct Loop {
       for (int64_t i = 0; i < nstate; ++i) x0[i] = V::blendv(x1[i], x0[i], keep);
       for (int64_t i = 0; i < nc * m; ++i) c0[i] = V::blendv(c1[i], c0[i], keep);
       V live = (frozen ^ all) & one;
-      V nz = zero;
+      V nz = zero, ab = zero, pw = zero;
       for (int64_t s = 0; s < m; ++s) {
         nz = nz + ((gam[s] == zero) & one);
+        ab = ab + gam[s].abs();
         tq[s] = V::blendv(gam[s], tq[s], frozen);
+        // the couple's power (forcing.py `segment_power`) in the state after this substep (x0 ... w0 above)
+        const int64_t kf = s * p.n, kl = s * p.n + p.n - 1;
+        V spin_f = Q0[IQ(0, 2, kf)] * w0[I3(0, kf, N)] + Q0[IQ(1, 2, kf)] * w0[I3(1, kf, N)] +
+                   Q0[IQ(2, 2, kf)] * w0[I3(2, kf, N)];
+        V spin_l = Q0[IQ(0, 2, kl)] * w0[I3(0, kl, N)] + Q0[IQ(1, 2, kl)] * w0[I3(1, kl, N)] +
+                   Q0[IQ(2, 2, kl)] * w0[I3(2, kl, N)];
+        pw = pw + (gam[s] * (spin_f - spin_l)).abs();
       }
+      eff = eff + V::blendv(ab, zero, frozen);
+      wrk = wrk + V::blendv(pw * dtv, zero, frozen);
       destroyed = destroyed | bad;
       reached = reached | reach;
       act = act + live;
@@ -514,6 +528,8 @@ struct Loop {
     scatter(tq, io.torque, m, b0, cnt);
     scatter(&act, io.active, 1, b0, cnt);
     scatter(&sil, io.silent, 1, b0, cnt);
+    scatter(&eff, io.effort, 1, b0, cnt);
+    scatter(&wrk, io.work, 1, b0, cnt);
     alignas(64) T fd[L], fr[L];
     (destroyed & one).store(fd);
     (reached & one).store(fr);

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from .linalg import matvec
+from .linalg import dot, matvec
 from .rod import RodParams, RodState
 
 
@@ -33,3 +33,14 @@ def segment_torques(s: RodState, placement: Tensor, gamma: Tensor, axis: Tensor)
     """
     per_element = placement @ gamma  # (N, B)
     return matvec(s.Q, axis[:, None, None] * per_element)
+
+
+def segment_power(s: RodState, placement: Tensor, gamma: Tensor, axis: Tensor) -> Tensor:
+    """(m, B) power, W, that each segment's couple (+Γ_s·axis on its first element, -Γ_s·axis on its last) does
+    on the rod in state s: Γ_s (ω_first - ω_last)·axis, with ω the elements' angular velocities in the lab frame.
+
+    It is the dot product of `segment_torques` with the material-frame angular velocity s.w, element by element,
+    summed per segment. gamma (m, B) in N·m; axis (3,) unit lab vector; placement from `torque_placement`.
+    """
+    spin = dot(matvec(s.Q, axis[:, None, None]), s.w)  # (N, B) rad/s about the axis, lab frame
+    return gamma * (placement.T @ spin)
