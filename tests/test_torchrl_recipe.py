@@ -420,3 +420,16 @@ def test_one_update_is_stable_baselines3s_ppo_update_on_the_same_rollout(tmp_pat
     assert moved > 1e-3 and gap < 1e-6, (moved, gap)
     ours_std = next(v for k, v in t.actor.state_dict().items() if k.endswith("state_independent_scale"))
     torch.testing.assert_close(ours_std, pol.log_std.detach(), rtol=0, atol=1e-6)
+
+
+def test_networks_do_not_import_the_trainer():
+    """networks.py sits below ppo.py: playing a saved actor needs no trainer (the old networks -> ppo -> networks
+    import circle); both read a saved run's missing keys from saved_runs."""
+    code = ("import sys, spikingsoft.training.networks as n; from spikingsoft.training.saved_runs import saved_recipe; "
+            "assert 'spikingsoft.training.ppo' not in sys.modules; "
+            "r = saved_recipe({'hidden': [32]}); assert r['distribution'] == 'tanh_normal' and r['hidden'] == [32]")
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr

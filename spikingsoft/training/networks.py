@@ -19,6 +19,8 @@ from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule
 from torch import nn
 from torchrl.modules import MLP, IndependentNormal, NormalParamExtractor, ProbabilisticActor, TanhNormal, ValueOperator
 
+from .saved_runs import saved_recipe
+
 
 OBS_NORMS = ("diag", "whiten")
 DISTRIBUTIONS = ("gaussian", "tanh_normal")
@@ -134,10 +136,8 @@ def orthogonal_init(net: nn.Module, head_gain: float, hidden_gain: float = 2.0**
 def trained_actor(task, run_cfg: dict, actor_state: dict):
     """The actor a run's config describes (hidden sizes, normaliser) for `task`, with its saved weights, in eval
     mode: what evaluation and the shipped-policy loader play."""
-    from .ppo import BEFORE_RECIPE_KEYS
-
     lo, hi = task.controller.action_bounds
-    ppo = {**BEFORE_RECIPE_KEYS, **run_cfg.get("ppo", {})}  # a run's config lacks what did not exist yet
+    ppo = saved_recipe(run_cfg.get("ppo", {}))  # a run's config lacks what did not exist yet
     actor, _, _ = make_actor_critic(task.obs_dim, task.action_dim, lo, hi, list(ppo.get("hidden", [64, 64])),
                                     task.dtype, task.device, obs_norm=ppo.get("obs_norm", "diag"),
                                     distribution=ppo["distribution"])

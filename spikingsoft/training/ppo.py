@@ -38,6 +38,7 @@ from . import checkpoint as ckpt_io
 from .networks import DISTRIBUTIONS, INITS, OBS_NORMS, make_actor_critic
 from .flat_params import flatten_parameters
 from .reward_norm import ReturnNorm
+from .saved_runs import saved_recipe
 from .sgd_step import STEPS_PER_CALL, CompiledStep, EagerStep, MinibatchLoss
 from .step_norm import NORM_KEY, StepObsNorm, prenormalised
 from .stop import StopRequest
@@ -59,12 +60,6 @@ REWARD_NORMS = ("return", "scale")
 
 OBS_NORM_UPDATES = ("rollout", "step")
 """PPOConfig.obs_norm_update and PPOConfig.reward_norm_update values."""
-
-BEFORE_RECIPE_KEYS = {"distribution": "tanh_normal", "init": "default", "adam_eps": 1e-8, "reward_norm": "scale",
-                      "log_std_init": 0.0, "compile": False, "obs_norm_update": "rollout"}
-"""What a run whose config lacks these keys (written before 2026-12-17) trained with: its checkpoint resumes and
-plays as it was trained."""
-
 
 @dataclass(frozen=True)
 class PPOConfig:
@@ -138,9 +133,9 @@ class PPOConfig:
     @classmethod
     def from_dict(cls, d: dict, checkpoint: bool = False) -> "PPOConfig":
         """The recipe `d` describes (cfg["ppo"]); `checkpoint`: d is a saved run's, so keys it lacks take the
-        values runs used before they existed (BEFORE_RECIPE_KEYS), not today's defaults."""
+        values runs used before they existed (`saved_runs.saved_recipe`), not today's defaults."""
         if checkpoint:
-            d = {**BEFORE_RECIPE_KEYS, **d}
+            d = saved_recipe(d)
         c = from_dict(cls, d, "ppo")
         check_settings(c, whole=("total_frames", "steps_per_env", "epochs", "minibatch_size", "checkpoint_every",
                                  "update_threads"),
