@@ -1,0 +1,5 @@
+- snake=3x6
+- ppo.entropy_coeff=0.01
+- seed=200
+- stop_at=3000000
+- threads=1
