@@ -252,6 +252,18 @@ class TargetReaching:
     def action_dim(self) -> int:
         return self.controller.action_dim
 
+    def mirror(self) -> tuple[list[float], list[float]] | None:
+        """The task's mirror symmetry, the reflection y -> -y: (observation signs (obs_dim,), action signs
+        (action_dim,)). The straight snake starts on the x axis and the targets come from a disk centred on it, so
+        the mirror image of an episode (targets, node y and controller state negated, actions by the signs) is an
+        episode as likely. None where the symmetry does not hold (a controller without one, an off-axis disk)."""
+        ctrl = self.controller.mirror()
+        if ctrl is None or self.cfg.target_center[1] != 0.0:
+            return None
+        act, extra = ctrl
+        n = self.snake.n_nodes
+        return [1.0] * n + [-1.0] * n + list(extra), list(act)
+
     # --- episode control ---------------------------------------------------------------------------------------
     def sample_targets(self, n: int) -> Tensor:
         """(2, n) targets uniform over the disk (area-uniform radius), or, with `behind_share` > 0, each one with

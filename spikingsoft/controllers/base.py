@@ -73,6 +73,13 @@ class Controller:
         of its own beside this controller's default one (they name it in tables and labels); none by default."""
         return {}
 
+    def mirror(self) -> tuple[list[float], list[float]] | None:
+        """The controller's part of the task's mirror symmetry (reflection y -> -y of the plane, under which every
+        torque about z and every segment deformation changes sign): (action signs (action_dim,), extra-observation
+        signs (obs_dim,)) such that playing the action a·signs from the mirrored state gives the mirrored motion;
+        None if the controller is not mirror-symmetric."""
+        return None
+
     def clip(self, action: Tensor) -> Tensor:
         lo, hi = self.action_bounds
         return action.clamp(lo, hi)

@@ -72,5 +72,10 @@ class DTSController(Controller):
     def observation(self, state: State) -> Tensor:
         return state[0].T
 
+    def mirror(self) -> tuple[list[float], list[float]]:
+        """Mirrored, the deformation and so the membrane potential change sign, and thresholds (u_n, u_p) become
+        (-u_p, -u_n): μ_s -> -μ_s with |σ_s| kept (actions interleaved μ_0, σ_0, μ_1, ...)."""
+        return [-1.0, 1.0] * self.segments, [-1.0] * self.segments
+
     def readouts(self, state: State, prep: State) -> dict[str, Tensor]:
         return {"membrane": state[0].T, "spikes": state[1].T, "u_n": prep[0].T, "u_p": prep[1].T}

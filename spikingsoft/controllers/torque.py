@@ -49,3 +49,7 @@ class TorqueController(Controller):
 
     def observation(self, state: State) -> Tensor:
         raise AssertionError("the torque controller adds nothing to the observation")
+
+    def mirror(self) -> tuple[list[float], list[float]]:
+        """Mirrored, every segment torque changes sign."""
+        return [-1.0] * self.segments, []

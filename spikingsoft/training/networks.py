@@ -8,6 +8,10 @@ Two action distributions (`ppo.distribution`):
   scores the unclipped sample. The deterministic action is the mean (clipped by the controller).
 - `tanh_normal`: a TanhNormal squashed into the action bounds, its scale an MLP output (recipes before 2026-12-17).
 
+`mirror`: the actor's mean and the critic are made mirror-symmetric by construction (`Mirrored`): each evaluates its
+MLP on the observation and on its mirror image and averages, so the policy turns left exactly as it turns right and
+the value of a state is its mirror image's (the task's reflection y -> -y, `TargetReaching.mirror`).
+
 `init="orthogonal"` initialises every Linear layer orthogonally with zero bias, gains √2 for hidden layers, 0.01
 for the policy head and 1 for the value head (SB3's and CleanRL's PPO initialisation).
 """
@@ -86,29 +90,52 @@ class RunningNorm(nn.Module):
         return x.clamp(-self.clip, self.clip)
 
 
+class Mirrored(nn.Module):
+    """net made equivariant under a sign flip of its inputs and outputs: x -> (net(x) + out_sign ⊙ net(in_sign ⊙ x))
+    / 2, so that f(in_sign ⊙ x) = out_sign ⊙ f(x) exactly (for signs ±1). x (..., D_in) -> (..., D_out)."""
+
+    def __init__(self, net: nn.Module, in_sign: list[float], out_sign: list[float]):
+        super().__init__()
+        self.net = net
+        self.register_buffer("in_sign", torch.tensor(in_sign), persistent=False)
+        self.register_buffer("out_sign", torch.tensor(out_sign), persistent=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        both = self.net(torch.stack((x, x * self.in_sign.to(x))))  # one pass over the pair
+        return 0.5 * (both[0] + both[1] * self.out_sign.to(both))
+
+
 def make_actor_critic(obs_dim: int, action_dim: int, low: float, high: float, hidden: list[int],
                       dtype: torch.dtype = torch.float32, device: str | torch.device = "cpu", obs_norm: str = "diag",
-                      distribution: str = "gaussian", init: str = "orthogonal", log_std_init: float = 0.0):
+                      distribution: str = "gaussian", init: str = "orthogonal", log_std_init: float = 0.0,
+                      mirror: tuple[list[float], list[float]] | None = None):
     """(actor, critic, norm). actor: observation (B, obs_dim) -> action (B, action_dim), action_log_prob (B,);
     critic: observation -> state_value (B, 1). Arguments after `device`: module docstring (the defaults are the
-    default recipe's)."""
+    default recipe's); mirror: (observation signs, action signs) of the task's symmetry (`TargetReaching.mirror`),
+    gaussian distribution only."""
     if distribution not in DISTRIBUTIONS:
         raise ValueError(f"distribution={distribution!r}; accepted: {', '.join(DISTRIBUTIONS)}")
+    if mirror is not None and distribution != "gaussian":
+        raise ValueError("a mirrored actor needs the gaussian distribution (its scale does not depend on the state)")
     norm = RunningNorm(obs_dim, mode=obs_norm).to(device=device, dtype=dtype)
     mlp = lambda out: MLP(in_features=obs_dim, out_features=out, num_cells=hidden, activation_class=nn.Tanh,
                           device=device).to(dtype)
+    # the normaliser sits inside the mirror: each image is normalised with the same statistics; without a mirror
+    # the layers stay where checkpoints have them (norm, mlp[, head] in one Sequential)
+    sym = (lambda out_sign, *net: [Mirrored(nn.Sequential(*net), mirror[0], out_sign).to(device)]) if mirror \
+        else (lambda _, *net: list(net))
     if distribution == "gaussian":
         policy_mlp = mlp(action_dim)
         head = AddStateIndependentNormalScale(action_dim, scale_mapping="exp", scale_lb=1e-8,
                                               init_value=float(log_std_init), device=device).to(dtype)
-        actor_net = nn.Sequential(norm, policy_mlp, head)
+        actor_net = nn.Sequential(*sym(mirror and mirror[1], norm, policy_mlp), head)
         dist_class, dist_kwargs = IndependentNormal, {}
     else:
         policy_mlp = mlp(2 * action_dim)
         actor_net = nn.Sequential(norm, policy_mlp, NormalParamExtractor())
         dist_class, dist_kwargs = TanhNormal, {"low": low, "high": high}
     value_mlp = mlp(1)
-    critic_net = nn.Sequential(norm, value_mlp)
+    critic_net = nn.Sequential(*sym([1.0], norm, value_mlp))
     if init == "orthogonal":
         orthogonal_init(policy_mlp, head_gain=0.01)
         orthogonal_init(value_mlp, head_gain=1.0)
@@ -140,6 +167,7 @@ def trained_actor(task, run_cfg: dict, actor_state: dict):
     ppo = saved_recipe(run_cfg.get("ppo", {}))  # a run's config lacks what did not exist yet
     actor, _, _ = make_actor_critic(task.obs_dim, task.action_dim, lo, hi, list(ppo.get("hidden", [64, 64])),
                                     task.dtype, task.device, obs_norm=ppo.get("obs_norm", "diag"),
-                                    distribution=ppo["distribution"])
+                                    distribution=ppo["distribution"],
+                                    mirror=task.mirror() if ppo.get("mirror", False) else None)
     actor.load_state_dict(actor_state)
     return actor.eval()

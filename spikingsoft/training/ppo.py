@@ -125,6 +125,10 @@ class PPOConfig:
     """When the observation statistics learn: `rollout`, once per iteration after the update (the policy carries
     the normaliser and acts on raw observations); `step`, at every env step before the policy acts, as
     Stable-Baselines3's VecNormalize (step_norm.StepObsNorm: the normalised observations are stored and trained on)."""
+    mirror: bool = False
+    """Mirror-symmetric actor and critic (networks.Mirrored): each averages its 2x64 MLP over the observation and its
+    mirror image (y -> -y), so a policy that learns to turn one way turns the other way too. dts and torque
+    controllers, gaussian distribution, obs_norm_update=rollout."""
     checkpoint_every: int = 20
     snapshots: tuple[int, ...] = ()
     """Frame counts at which a copy of the checkpoint is kept as snapshots/checkpoint_<frames>.pt (the first
@@ -157,6 +161,9 @@ class PPOConfig:
                               "0 <= lr_min <= lr_max (0 < lr_min with lr_schedule=kl).")
         if not c.desired_kl > 0:
             raise ConfigError(f"ppo.desired_kl={c.desired_kl!r} is not valid: it must be positive.")
+        if c.mirror and (c.distribution != "gaussian" or c.obs_norm_update != "rollout"):
+            raise ConfigError(f"ppo.mirror=true needs ppo.distribution=gaussian and ppo.obs_norm_update=rollout (got "
+                              f"{c.distribution} and {c.obs_norm_update}).")
         if c.loss_critic_type not in CRITIC_LOSSES:
             raise ConfigError(f"ppo.loss_critic_type={c.loss_critic_type!r} is not valid; accepted: "
                               f"{', '.join(CRITIC_LOSSES)}.")
@@ -210,7 +217,7 @@ class Trainer:
         self.actor, self.critic, self.norm = make_actor_critic(
             self.task.obs_dim, self.task.action_dim, lo, hi, list(self.ppo.hidden), self.task.dtype, self.task.device,
             obs_norm=self.ppo.obs_norm, distribution=self.ppo.distribution, init=self.ppo.init,
-            log_std_init=self.ppo.log_std_init,
+            log_std_init=self.ppo.log_std_init, mirror=self._mirror(),
         )
         if self.ppo.obs_norm_update == "step":  # collect, GAE and train on the observations normalised at each step
             self.env.append_transform(StepObsNorm(self.norm))
@@ -242,6 +249,17 @@ class Trainer:
         if resume is not None:
             self._restore(resume)
         self.frames_per_batch = self.task.num_envs * self.ppo.steps_per_env
+
+    def _mirror(self) -> tuple[list[float], list[float]] | None:
+        """The task's mirror signs for ppo.mirror (None when off); a task without the symmetry is refused."""
+        if not self.ppo.mirror:
+            return None
+        signs = self.task.mirror()
+        if signs is None:
+            raise ConfigError(f"ppo.mirror=true needs a mirror-symmetric task: controller "
+                              f"{self.task.controller.name!r} with targets centred on the x axis has none; accepted "
+                              "controllers: dts, torque (or ppo.mirror=false).")
+        return signs
 
     def _check_memory(self, cfg: dict) -> None:
         """Refuse a rollout that cannot fit in memory, before anything is allocated."""

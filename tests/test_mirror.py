@@ -1,0 +1,90 @@
+"""The task's mirror symmetry (y -> -y) and the mirror-symmetric actor and critic of ppo.mirror."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from spikingsoft.config import build_task
+from spikingsoft.errors import ConfigError
+from spikingsoft.evaluation import checkpoint_policy
+from spikingsoft.training import checkpoint as ckpt_io
+from spikingsoft.training.networks import make_actor_critic
+from spikingsoft.training.ppo import PPOConfig, Trainer
+
+from test_training import tiny_cfg
+
+
+def task(controller, B=4, snake=(3, 3), friction=True):
+    return build_task({"controller": {"name": controller},
+                       "snake": {"segments": snake[0], "nodes": snake[1], "friction": friction},
+                       "num_envs": B, "dtype": "float64", "env": {"compile": False}})
+
+
+@pytest.mark.parametrize("controller", ["dts", "torque"])
+def test_the_mirror_image_of_an_episode_is_an_episode(controller):
+    """From the straight start, the mirrored actions on mirrored targets give the mirrored observations and the
+    same rewards, bit for bit, step after step: the physics, the controller and the observation layout agree on
+    the signs. Without the friction plane: PyElastica's friction normalises the slip direction by |u + 1e-14|,
+    which differs in the last bit between a vector and its mirror image, and its forward/backward switch at zero
+    axial speed grows that into a different trajectory within a step, as any round-off does (a symmetry of the
+    task, not of its floating point)."""
+    a, b = task(controller, friction=False), task(controller, friction=False)
+    obs_sign, act_sign = (torch.tensor(s, dtype=torch.float64) for s in a.mirror())
+    g = torch.Generator().manual_seed(1)
+    targets = torch.stack((torch.rand(4, generator=g, dtype=torch.float64) * 8 - 2,
+                           torch.rand(4, generator=g, dtype=torch.float64) * 8 - 4))
+    oa = a.reset(targets=targets)
+    ob = b.reset(targets=targets * torch.tensor([[1.0], [-1.0]], dtype=torch.float64))
+    assert torch.equal(ob, oa * obs_sign)
+    lo, hi = a.controller.action_bounds
+    moved = 0.0
+    for _ in range(4):
+        act = lo + (hi - lo) * torch.rand(4, a.action_dim, generator=g, dtype=torch.float64)
+        ra, rb = a.step(act), b.step(act * act_sign)
+        assert torch.equal(rb.obs, ra.obs * obs_sign) and torch.equal(rb.reward, ra.reward)
+        moved = max(moved, float(a.rod.x[1].abs().max()))
+    assert moved > 1e-3  # the snakes bent out of the x axis: the mirror had something to mirror
+
+
+def test_mirrored_actor_and_critic_are_equivariant():
+    t = task("dts", snake=(3, 6))
+    obs_sign, act_sign = t.mirror()
+    actor, critic, _ = make_actor_critic(t.obs_dim, t.action_dim, -3.25, 3.25, [64, 64], torch.float64,
+                                         mirror=(obs_sign, act_sign))
+    x = torch.randn(7, t.obs_dim, dtype=torch.float64) * 3
+    xm = x * torch.tensor(obs_sign, dtype=torch.float64)
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        y, ym = (actor(TensorDict({"observation": o}, [7]))["action"] for o in (x, xm))
+        v, vm = (critic(TensorDict({"observation": o}, [7]))["state_value"] for o in (x, xm))
+    assert torch.equal(ym, y * torch.tensor(act_sign, dtype=torch.float64)) and float(y.abs().max()) > 0
+    assert torch.equal(v, vm)
+    # the plain actor of the same seed is not: the symmetry comes from the construction
+    plain, _, _ = make_actor_critic(t.obs_dim, t.action_dim, -3.25, 3.25, [64, 64], torch.float64)
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        p, pm = (plain(TensorDict({"observation": o}, [7]))["action"] for o in (x, xm))
+    assert not torch.allclose(pm, p * torch.tensor(act_sign, dtype=torch.float64))
+
+
+def test_a_mirrored_run_trains_resumes_and_plays_mirrored(tmp_path):
+    cfg = tiny_cfg(total=32)
+    cfg["ppo"]["mirror"] = True
+    Trainer(cfg, tmp_path).train(progress=False)
+    ck = ckpt_io.load(tmp_path)
+    assert ck["config"]["ppo"]["mirror"] is True
+    t = task("dts")
+    policy = checkpoint_policy(t, ck)
+    x = torch.randn(4, t.obs_dim, dtype=torch.float64)
+    obs_sign, act_sign = (torch.tensor(s, dtype=torch.float64) for s in t.mirror())
+    assert torch.allclose(policy(x * obs_sign), policy(x) * act_sign, atol=1e-6)
+
+
+def test_mirror_is_refused_where_it_cannot_hold():
+    with pytest.raises(ConfigError, match="ppo.mirror=true needs ppo.distribution=gaussian"):
+        PPOConfig.from_dict({"mirror": True, "distribution": "tanh_normal"})
+    with pytest.raises(ConfigError, match="ppo.mirror='yes' is not valid: it must be true or false."):
+        PPOConfig.from_dict({"mirror": "yes"})
+    cfg = tiny_cfg(controller="cpg")
+    cfg["ppo"]["mirror"] = True
+    with pytest.raises(ConfigError, match="controller 'cpg' .* has none; accepted controllers: dts, torque"):
+        Trainer(cfg, "/tmp/never-written")
