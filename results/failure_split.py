@@ -5,8 +5,10 @@
 For each `episodes_<run>.csv` that evaluate.py wrote (one row per episode: target_x, target_y in m, success,
 closest = the head's closest approach to the target in m, destroyed), prints one line: the failed episodes, how many
 of them came within 0.5 m (a near miss: closer than the r1 = 5 tier, not within the 0.25 m target) or stayed 2 m
-or more away, and the success rate over targets with x < 0 and with x >= 0. A fresh snake lies straight along -x
-with its head at the origin, so a target with x < 0 lies beside or behind its body and needs a turn.
+or more away, the success rate over targets with x < 0 and with x >= 0, and the x < 0 successes on either side
+(y > 0 : y < 0). A fresh snake lies straight along -x with its head at the origin, so a target with x < 0 lies
+beside or behind its body and needs a turn; the task is mirror-symmetric (y -> -y), so a policy that turns only one
+way shows as a lopsided side count.
 """
 
 import csv
@@ -32,6 +34,8 @@ def split(rows: list[dict]) -> dict:
         "behind": len(behind),
         "success_behind": rate(behind),
         "success_ahead": rate(ahead),
+        "behind_left": sum(r["success"] == "1" and float(r["target_y"]) > 0 for r in behind),
+        "behind_right": sum(r["success"] == "1" and float(r["target_y"]) < 0 for r in behind),
     }
 
 
@@ -44,7 +48,8 @@ def main(argv: list[str]) -> None:
         name = Path(f).stem.removeprefix("episodes_")
         print(f"{name}: {s['failed']} of {s['episodes']} failed ({s['near_miss']} within 0.5 m, {s['far']} 2 m or "
               f"more away, {s['destroyed']} destroyed); success {100 * s['success_behind']:.1f}% on the "
-              f"{s['behind']} targets with x < 0, {100 * s['success_ahead']:.1f}% on the others")
+              f"{s['behind']} targets with x < 0 ({s['behind_left']} : {s['behind_right']} at y > 0 : y < 0), "
+              f"{100 * s['success_ahead']:.1f}% on the others")
 
 
 if __name__ == "__main__":

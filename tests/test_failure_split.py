@@ -19,4 +19,4 @@ def test_failures_are_split_by_closest_approach_and_by_side(tmp_path):
                        text=True)
     assert r.returncode == 0, r.stderr
     assert r.stdout == ("dts_5x3_seed9: 3 of 5 failed (1 within 0.5 m, 1 2 m or more away, 1 destroyed); success "
-                        "33.3% on the 3 targets with x < 0, 50.0% on the others\n")
+                        "33.3% on the 3 targets with x < 0 (1 : 0 at y > 0 : y < 0), 50.0% on the others\n")
