@@ -1,0 +1,6 @@
+- snake=3x6
+- num_envs=256
+- ppo.steps_per_env=32
+- seed=201
+- stop_at=3000000
+- threads=1
