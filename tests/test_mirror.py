@@ -9,7 +9,7 @@ from spikingsoft.config import build_task
 from spikingsoft.errors import ConfigError
 from spikingsoft.evaluation import checkpoint_policy
 from spikingsoft.training import checkpoint as ckpt_io
-from spikingsoft.training.networks import make_actor_critic
+from spikingsoft.training.networks import Mirrored, make_actor_critic
 from spikingsoft.training.ppo import PPOConfig, Trainer
 
 from test_training import tiny_cfg
@@ -72,6 +72,7 @@ def test_a_mirrored_run_trains_resumes_and_plays_mirrored(tmp_path):
     Trainer(cfg, tmp_path).train(progress=False)
     ck = ckpt_io.load(tmp_path)
     assert ck["config"]["ppo"]["mirror"] is True
+    assert any(isinstance(m, Mirrored) for m in Trainer(cfg, tmp_path / "again").actor.modules())
     t = task("dts")
     policy = checkpoint_policy(t, ck)
     x = torch.randn(4, t.obs_dim, dtype=torch.float64)
@@ -79,12 +80,16 @@ def test_a_mirrored_run_trains_resumes_and_plays_mirrored(tmp_path):
     assert torch.allclose(policy(x * obs_sign), policy(x) * act_sign, atol=1e-6)
 
 
-def test_mirror_is_refused_where_it_cannot_hold():
+def test_mirror_is_refused_or_left_out_where_it_cannot_hold(tmp_path):
     with pytest.raises(ConfigError, match="ppo.mirror=true needs ppo.distribution=gaussian"):
         PPOConfig.from_dict({"mirror": True, "distribution": "tanh_normal"})
     with pytest.raises(ConfigError, match="ppo.mirror='yes' is not valid: it must be true or false."):
         PPOConfig.from_dict({"mirror": "yes"})
-    cfg = tiny_cfg(controller="cpg")
+    # a controller without the symmetry trains plain MLPs, and its checkpoint plays as it trained
+    cfg = tiny_cfg(controller="cpg", total=16)
     cfg["ppo"]["mirror"] = True
-    with pytest.raises(ConfigError, match="controller 'cpg' .* has none; accepted controllers: dts, torque"):
-        Trainer(cfg, "/tmp/never-written")
+    t = Trainer(cfg, tmp_path)
+    assert not any(isinstance(m, Mirrored) for m in t.actor.modules())
+    t.train(progress=False)
+    cpg = build_task({"controller": {"name": "cpg"}, "num_envs": 2, "env": {"compile": False}})
+    assert cpg.mirror() is None and checkpoint_policy(cpg, ckpt_io.load(tmp_path))(cpg.observation()).shape == (2, 6)

@@ -105,6 +105,12 @@ class Mirrored(nn.Module):
         return 0.5 * (both[0] + both[1] * self.out_sign.to(both))
 
 
+def mirror_signs(task, wanted: bool) -> tuple[list[float], list[float]] | None:
+    """The mirror an actor for `task` is built with when ppo.mirror is `wanted`: the task's signs
+    (`TargetReaching.mirror`), or None when not wanted or the task has no mirror symmetry (e.g. the cpg controller)."""
+    return task.mirror() if wanted else None
+
+
 def make_actor_critic(obs_dim: int, action_dim: int, low: float, high: float, hidden: list[int],
                       dtype: torch.dtype = torch.float32, device: str | torch.device = "cpu", obs_norm: str = "diag",
                       distribution: str = "gaussian", init: str = "orthogonal", log_std_init: float = 0.0,
@@ -168,6 +174,6 @@ def trained_actor(task, run_cfg: dict, actor_state: dict):
     actor, _, _ = make_actor_critic(task.obs_dim, task.action_dim, lo, hi, list(ppo.get("hidden", [64, 64])),
                                     task.dtype, task.device, obs_norm=ppo.get("obs_norm", "diag"),
                                     distribution=ppo["distribution"],
-                                    mirror=task.mirror() if ppo.get("mirror", False) else None)
+                                    mirror=mirror_signs(task, ppo.get("mirror", False)))
     actor.load_state_dict(actor_state)
     return actor.eval()

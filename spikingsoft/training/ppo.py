@@ -35,7 +35,7 @@ from ..errors import ConfigError
 from ..files import make_folder
 from ..settings import from_dict, share, whole_number
 from . import checkpoint as ckpt_io
-from .networks import DISTRIBUTIONS, INITS, OBS_NORMS, make_actor_critic
+from .networks import DISTRIBUTIONS, INITS, OBS_NORMS, make_actor_critic, mirror_signs
 from .flat_params import flatten_parameters
 from .reward_norm import ReturnNorm
 from .saved_runs import saved_recipe
@@ -127,8 +127,9 @@ class PPOConfig:
     Stable-Baselines3's VecNormalize (step_norm.StepObsNorm: the normalised observations are stored and trained on)."""
     mirror: bool = False
     """Mirror-symmetric actor and critic (networks.Mirrored): each averages its 2x64 MLP over the observation and its
-    mirror image (y -> -y), so a policy that learns to turn one way turns the other way too. dts and torque
-    controllers, gaussian distribution, obs_norm_update=rollout."""
+    mirror image (y -> -y), so a policy that learns to turn one way turns the other way too. Gaussian distribution
+    and obs_norm_update=rollout; a controller without the symmetry (cpg: its initial extensor bias) gets plain MLPs
+    (`networks.mirror_signs`)."""
     checkpoint_every: int = 20
     snapshots: tuple[int, ...] = ()
     """Frame counts at which a copy of the checkpoint is kept as snapshots/checkpoint_<frames>.pt (the first
@@ -251,14 +252,11 @@ class Trainer:
         self.frames_per_batch = self.task.num_envs * self.ppo.steps_per_env
 
     def _mirror(self) -> tuple[list[float], list[float]] | None:
-        """The task's mirror signs for ppo.mirror (None when off); a task without the symmetry is refused."""
-        if not self.ppo.mirror:
-            return None
-        signs = self.task.mirror()
-        if signs is None:
-            raise ConfigError(f"ppo.mirror=true needs a mirror-symmetric task: controller "
-                              f"{self.task.controller.name!r} with targets centred on the x axis has none; accepted "
-                              "controllers: dts, torque (or ppo.mirror=false).")
+        """The task's mirror signs for ppo.mirror (None when off, or for a task without the symmetry: logged)."""
+        signs = mirror_signs(self.task, self.ppo.mirror)
+        if self.ppo.mirror and signs is None:
+            log.info("ppo.mirror: the %s controller has no mirror symmetry; its actor and critic are plain MLPs",
+                     self.task.controller.name)
         return signs
 
     def _check_memory(self, cfg: dict) -> None:
