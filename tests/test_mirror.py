@@ -66,6 +66,20 @@ def test_mirrored_actor_and_critic_are_equivariant():
     assert not torch.allclose(pm, p * torch.tensor(act_sign, dtype=torch.float64))
 
 
+def test_mirrored_tanh_normal_actor_is_equivariant():
+    t = task("dts")
+    obs_sign, act_sign = t.mirror()
+    actor, _, _ = make_actor_critic(t.obs_dim, t.action_dim, -3.25, 3.25, [64, 64], torch.float64,
+                                    distribution="tanh_normal", init="default", mirror=(obs_sign, act_sign))
+    x = torch.randn(7, t.obs_dim, dtype=torch.float64) * 3
+    xm = x * torch.tensor(obs_sign, dtype=torch.float64)
+    with torch.no_grad():
+        out, outm = (actor.get_dist(TensorDict({"observation": o}, [7])) for o in (x, xm))
+        a = torch.tensor([0.3, -1.2, 2.0, 0.1, -0.7, 1.5], dtype=torch.float64).expand(7, 6)
+        lp, lpm = out.log_prob(a), outm.log_prob(a * torch.tensor(act_sign, dtype=torch.float64))
+    assert torch.allclose(lp, lpm, rtol=1e-12, atol=1e-12)  # π(A a | M s) = π(a | s)
+
+
 def test_a_mirrored_run_trains_resumes_and_plays_mirrored(tmp_path):
     cfg = tiny_cfg(total=32)
     cfg["ppo"]["mirror"] = True
@@ -81,8 +95,9 @@ def test_a_mirrored_run_trains_resumes_and_plays_mirrored(tmp_path):
 
 
 def test_mirror_is_refused_or_left_out_where_it_cannot_hold(tmp_path):
-    with pytest.raises(ConfigError, match="ppo.mirror=true needs ppo.distribution=gaussian"):
-        PPOConfig.from_dict({"mirror": True, "distribution": "tanh_normal"})
+    with pytest.raises(ConfigError, match="ppo.mirror=true needs ppo.obs_norm_update=rollout .got step.; with "
+                                          "obs_norm_update=step set ppo.mirror=false."):
+        PPOConfig.from_dict({"mirror": True, "obs_norm_update": "step"})
     with pytest.raises(ConfigError, match="ppo.mirror='yes' is not valid: it must be true or false."):
         PPOConfig.from_dict({"mirror": "yes"})
     # a controller without the symmetry trains plain MLPs, and its checkpoint plays as it trained

@@ -17,7 +17,7 @@ from test_training import tiny_cfg
 
 def step_cfg(**ppo):
     cfg = tiny_cfg()
-    cfg["ppo"] = {**cfg["ppo"], "obs_norm_update": "step", **ppo}
+    cfg["ppo"] = {**cfg["ppo"], "obs_norm_update": "step", "mirror": False, **ppo}
     return cfg
 
 

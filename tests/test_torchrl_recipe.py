@@ -272,11 +272,14 @@ def test_training_runs_physics_on_the_runs_threads_and_torch_ops_on_update_threa
         torch.set_num_threads(before)
 
 
-def test_compiled_gradient_step_is_the_eager_step_and_its_state_is_adams(tmp_path):
+@pytest.mark.parametrize("mirror", [False, True])
+def test_compiled_gradient_step_is_the_eager_step_and_its_state_is_adams(tmp_path, mirror):
     """`ppo.compile` runs loss, gradient, clip and Adam of two consecutive minibatches as one compiled graph
     (sgd_step.CompiledStep). From the same networks, observation statistics and minibatches it gives the parameters,
     Adam state and logged losses of backward + clip_grad_norm_ + torch.optim.Adam one minibatch at a time, and a
-    checkpoint of it resumes as any Adam state does (and steps on, here one minibatch per call)."""
+    checkpoint of it resumes as any Adam state does (and steps on, here one minibatch per call). The mirrored
+    networks' two images are summed in another order when compiled: float32 round-off, 2e-5 after six steps."""
+    atol = 2e-5 if mirror else 1e-6
     g = torch.Generator().manual_seed(3)
     stats = torch.randn(200, 23, generator=g) * 3 + 1
     batches = [(torch.randn(16, 23, generator=g) * 3 + 1, torch.randn(16, 6, generator=g),
@@ -285,7 +288,7 @@ def test_compiled_gradient_step_is_the_eager_step_and_its_state_is_adams(tmp_pat
     runs = {}
     for compiled in (False, True):
         cfg = tiny_cfg()
-        cfg["ppo"] = {**cfg["ppo"], "compile": compiled, "max_grad_norm": 0.5, "lr": 1e-2}
+        cfg["ppo"] = {**cfg["ppo"], "compile": compiled, "max_grad_norm": 0.5, "lr": 1e-2, "mirror": mirror}
         t = Trainer(cfg, tmp_path / str(compiled))
         t.norm.update(stats)
         if compiled:  # two minibatches per compiled call, as the trainer calls it
@@ -296,15 +299,15 @@ def test_compiled_gradient_step_is_the_eager_step_and_its_state_is_adams(tmp_pat
         runs[compiled] = (t, parts)
     (eager, eager_parts), (comp, comp_parts) = runs[False], runs[True]
     assert not torch.equal(eager.flat, Trainer(tiny_cfg(), tmp_path / "fresh").flat)  # the steps moved it
-    torch.testing.assert_close(comp.flat.detach(), eager.flat.detach(), rtol=1e-5, atol=1e-6)
-    torch.testing.assert_close(comp_parts, eager_parts, rtol=1e-4, atol=1e-6)
+    torch.testing.assert_close(comp.flat.detach(), eager.flat.detach(), rtol=1e-5, atol=atol)
+    torch.testing.assert_close(comp_parts, eager_parts, rtol=1e-4, atol=atol)
     se, sc = eager.optim.state_dict()["state"][0], comp.optim.state_dict()["state"][0]
     assert float(sc["step"]) == float(se["step"]) == len(batches)
     for k in ("exp_avg", "exp_avg_sq"):
         torch.testing.assert_close(sc[k], se[k], rtol=1e-4, atol=1e-5 * float(se[k].abs().max()))  # round-off
     # the actor's own modules see the new values (the step writes into the flat parameter they are views of)
     obs = stats[:5]
-    torch.testing.assert_close(comp.actor(observation=obs)[1], eager.actor(observation=obs)[1], rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(comp.actor(observation=obs)[1], eager.actor(observation=obs)[1], rtol=1e-5, atol=atol)
     # resume: the restored Adam state is the one the next compiled step updates
     comp.save()
     ck = ckpt_io.load(tmp_path / "True")
@@ -314,7 +317,7 @@ def test_compiled_gradient_step_is_the_eager_step_and_its_state_is_adams(tmp_pat
     again.sgd_step(*batches[0])
     eager.sgd_step(*batches[0])
     assert float(again.optim.state_dict()["state"][0]["step"]) == len(batches) + 1
-    torch.testing.assert_close(again.flat.detach(), eager.flat.detach(), rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(again.flat.detach(), eager.flat.detach(), rtol=1e-5, atol=atol)
 
 
 def test_one_update_is_stable_baselines3s_ppo_update_on_the_same_rollout(tmp_path):
@@ -332,7 +335,8 @@ def test_one_update_is_stable_baselines3s_ppo_update_on_the_same_rollout(tmp_pat
 
     E, T = 4, 12
     cfg = tiny_cfg(seed=5, total=10 * E * T)
-    cfg["ppo"].update(steps_per_env=T, epochs=3, minibatch_size=8, compile=False)  # episodes of 8 steps: time-outs
+    # episodes of 8 steps: time-outs; SB3's MlpPolicy is a plain MLP, so the mirror is off
+    cfg["ppo"].update(steps_per_env=T, epochs=3, minibatch_size=8, compile=False, mirror=False)
     t = Trainer(cfg, tmp_path)
     collector = Collector(t.env, t.policy, frames_per_batch=E * T, total_frames=E * T,
                           auto_register_policy_transforms=False)

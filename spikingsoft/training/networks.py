@@ -117,12 +117,12 @@ def make_actor_critic(obs_dim: int, action_dim: int, low: float, high: float, hi
                       mirror: tuple[list[float], list[float]] | None = None):
     """(actor, critic, norm). actor: observation (B, obs_dim) -> action (B, action_dim), action_log_prob (B,);
     critic: observation -> state_value (B, 1). Arguments after `device`: module docstring (the defaults are the
-    default recipe's); mirror: (observation signs, action signs) of the task's symmetry (`TargetReaching.mirror`),
-    gaussian distribution only."""
+    default recipe's); mirror: (observation signs, action signs) of the task's symmetry (`TargetReaching.mirror`;
+    tanh_normal: the mean mirrored, the scale averaged over both images, the bounds symmetric)."""
     if distribution not in DISTRIBUTIONS:
         raise ValueError(f"distribution={distribution!r}; accepted: {', '.join(DISTRIBUTIONS)}")
-    if mirror is not None and distribution != "gaussian":
-        raise ValueError("a mirrored actor needs the gaussian distribution (its scale does not depend on the state)")
+    if mirror is not None and low != -high:
+        raise ValueError(f"a mirrored actor needs symmetric action bounds, got [{low}, {high}]")
     norm = RunningNorm(obs_dim, mode=obs_norm).to(device=device, dtype=dtype)
     mlp = lambda out: MLP(in_features=obs_dim, out_features=out, num_cells=hidden, activation_class=nn.Tanh,
                           device=device).to(dtype)
@@ -138,7 +138,8 @@ def make_actor_critic(obs_dim: int, action_dim: int, low: float, high: float, hi
         dist_class, dist_kwargs = IndependentNormal, {}
     else:
         policy_mlp = mlp(2 * action_dim)
-        actor_net = nn.Sequential(norm, policy_mlp, NormalParamExtractor())
+        out_sign = mirror and list(mirror[1]) + [1.0] * action_dim  # (loc, scale) halves: the scale is even
+        actor_net = nn.Sequential(*sym(out_sign, norm, policy_mlp), NormalParamExtractor())
         dist_class, dist_kwargs = TanhNormal, {"low": low, "high": high}
     value_mlp = mlp(1)
     critic_net = nn.Sequential(*sym([1.0], norm, value_mlp))

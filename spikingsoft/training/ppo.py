@@ -127,9 +127,9 @@ class PPOConfig:
     Stable-Baselines3's VecNormalize (step_norm.StepObsNorm: the normalised observations are stored and trained on)."""
     mirror: bool = False
     """Mirror-symmetric actor and critic (networks.Mirrored): each averages its 2x64 MLP over the observation and its
-    mirror image (y -> -y), so a policy that learns to turn one way turns the other way too. Gaussian distribution
-    and obs_norm_update=rollout; a controller without the symmetry (cpg: its initial extensor bias) gets plain MLPs
-    (`networks.mirror_signs`)."""
+    mirror image (y -> -y), so a policy that learns to turn one way turns the other way too (results/turn_3x6/).
+    obs_norm_update=rollout only; a controller without the symmetry (cpg: its initial extensor bias) gets plain MLPs
+    (`networks.mirror_signs`). Off in the default recipe until its 1e7 confirmation; runs before the key: off."""
     checkpoint_every: int = 20
     snapshots: tuple[int, ...] = ()
     """Frame counts at which a copy of the checkpoint is kept as snapshots/checkpoint_<frames>.pt (the first
@@ -162,9 +162,9 @@ class PPOConfig:
                               "0 <= lr_min <= lr_max (0 < lr_min with lr_schedule=kl).")
         if not c.desired_kl > 0:
             raise ConfigError(f"ppo.desired_kl={c.desired_kl!r} is not valid: it must be positive.")
-        if c.mirror and (c.distribution != "gaussian" or c.obs_norm_update != "rollout"):
-            raise ConfigError(f"ppo.mirror=true needs ppo.distribution=gaussian and ppo.obs_norm_update=rollout (got "
-                              f"{c.distribution} and {c.obs_norm_update}).")
+        if c.mirror and c.obs_norm_update != "rollout":
+            raise ConfigError(f"ppo.mirror=true needs ppo.obs_norm_update=rollout (got {c.obs_norm_update}); with "
+                              "obs_norm_update=step set ppo.mirror=false.")
         if c.loss_critic_type not in CRITIC_LOSSES:
             raise ConfigError(f"ppo.loss_critic_type={c.loss_critic_type!r} is not valid; accepted: "
                               f"{', '.join(CRITIC_LOSSES)}.")

@@ -1,0 +1,4 @@
+- checkpoint=[results/turn_3x6/runs/mirror_seed205]
+- episodes=1000
+- eval_seed=7
+- threads=1

@@ -1,0 +1,5 @@
+- snake=3x6
+- ppo.mirror=true
+- seed=204
+- stop_at=3000000
+- threads=1

@@ -1,0 +1,5 @@
+- snake=3x6
+- ppo.mirror=true
+- seed=205
+- stop_at=3000000
+- threads=1
