@@ -1,0 +1,4 @@
+- checkpoint=[results/turn_3x6/confirm/in_progress/dts_3x6_seed0/snapshots/checkpoint_3006464.pt,results/turn_3x6/confirm/in_progress/dts_3x6_seed1/snapshots/checkpoint_3006464.pt]
+- episodes=1000
+- eval_seed=7
+- threads=2
