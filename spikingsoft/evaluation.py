@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from .paper import EFFORT_HEADER, EFFORT_KEYS, effort_cells
+from .paper import EFFORT_HEADER, EFFORT_KEYS, EFFORT_RULE, effort_cells, has_effort, md_cells
 from .task import TargetReaching
 
 Policy = Callable[[Tensor], Tensor]
@@ -120,7 +120,6 @@ def run_episodes(task: TargetReaching, policy: Policy, targets: Tensor, record: 
         played_total = torch.zeros(B, dtype=torch.float64, device=task.device)
         effort = torch.zeros(B, dtype=torch.float64, device=task.device)
         work = torch.zeros(B, dtype=torch.float64, device=task.device)
-        spikes = torch.zeros(B, dtype=torch.float64, device=task.device)
         done = torch.zeros(B, dtype=torch.bool, device=task.device)
         closest = task.head_distance().double()
         while not bool(done[:k].all()):
@@ -132,7 +131,6 @@ def run_episodes(task: TargetReaching, policy: Policy, targets: Tensor, record: 
             played_total += played
             effort += torch.where(live, r.info["effort"].double(), 0.0)
             work += torch.where(live, r.info["work"].double(), 0.0)
-            spikes += (played * m * (1.0 - r.info["silence"].double())).round()  # non-zero torques: spikes
             if trace_idx is not None:
                 traces.append({**r.info["trace"], "reward": r.reward[trace_idx], "live": live[trace_idx],
                                "head_distance": r.info["head_distance"][trace_idx]})
@@ -149,7 +147,8 @@ def run_episodes(task: TargetReaching, policy: Policy, targets: Tensor, record: 
         out["closest"].append(closest[:k].cpu().numpy())
         out["torque_mean"].append((effort / (played_total * m).clamp(min=1))[:k].cpu().numpy())
         out["work"].append(work[:k].cpu().numpy())
-        out["spikes"].append(spikes[:k].cpu().numpy())
+        # the non-silent (substep, segment) pairs: `silent` counts silent pairs / m
+        out["spikes"].append((m * (played_total - silent)).round()[:k].cpu().numpy())
         if on_record is not None and traces:
             for j, env_i in enumerate(rec_idx):
                 on_record(start + env_i, _episode_trace(traces, j, task, batch_targets[:, env_i], success[env_i]))
@@ -238,9 +237,9 @@ def table(rows: list[tuple[str, dict]], first_column: str) -> str:
     """A Markdown table in the paper's layout, then the effort columns (`effort_cells`) when a row has them.
     rows: (label, metrics) with either one run's metrics (± over episodes) or `aggregate`d metrics (± across
     seeds)."""
-    effort = any("torque_mean" in m for _, m in rows)
+    effort = has_effort(m for _, m in rows)
     head = f"| {first_column} | Success Rate ↑ | Game Time (s) ↓ | Total Reward ↑ | Silence Rate ↑ |"
-    lines = [head + (EFFORT_HEADER if effort else ""), "|---|---|---|---|---|" + ("---|" * 3 if effort else "")]
+    lines = [head + (EFFORT_HEADER if effort else ""), "|---|---|---|---|---|" + (EFFORT_RULE if effort else "")]
     for label, m in rows:
         if "seeds" in m:
             sr = f"{m['success_rate']:.2%} ± {m['success_rate_seed_std']:.2%}"
@@ -252,6 +251,6 @@ def table(rows: list[tuple[str, dict]], first_column: str) -> str:
             gt = f"{m['game_time_mean']:.2f} ± {m['game_time_std']:.2f}"
             tr = f"{m['total_reward_mean']:.2f} ± {m['total_reward_std']:.2f}"
             si = f"{m['silence_rate']:.2%} ± {m['silence_rate_std']:.2%}"
-        extra = "".join(f" {c} |" for c in effort_cells(m)) if effort else ""
+        extra = md_cells(effort_cells(m)) if effort else ""
         lines.append(f"| {label} | {sr} | {gt} | {tr} | {si} |{extra}")
     return "\n".join(lines) + "\n"

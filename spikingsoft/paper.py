@@ -38,16 +38,24 @@ TABLE2 = {
 }
 PAPER = {"table1": ("Algorithm", TABLE1), "table2": ("Snake Size", TABLE2)}
 
-EFFORT_KEYS = ("torque_mean", "work_mean", "spikes_mean")
-"""The effort figures of `episode_metrics`, each with its `_std` over episodes (and `_seed_std` once aggregated):
-mean |Γ| (N·m), work (J) and spike count per episode."""
+EFFORT_FORMATS = {"torque_mean": "{:.4f}", "work_mean": "{:.3f}", "spikes_mean": "{:.0f}"}
+"""The effort figures of `episode_metrics` and how the tables print them: mean |Γ| (N·m), work (J) and spike count
+per episode, each with its `_std` over episodes (and `_seed_std` once aggregated)."""
+EFFORT_KEYS = tuple(EFFORT_FORMATS)
+EFFORT_HEADER = " Mean \\|Γ\\| (N·m) | Work (J) | Spikes |"
+EFFORT_RULE = "---|" * len(EFFORT_FORMATS)
 
 
-def effort_cells(m: dict) -> tuple[str, str, str]:
-    """The effort columns of one row's metrics (mean |Γ| N·m, work J, spikes per episode), '-' where absent:
-    mean ± std across seeds for aggregated metrics, else ± over episodes."""
+def has_effort(metrics) -> bool:
+    """Whether any of these rows' metrics carry the effort figures (evaluations made since they exist)."""
+    return any("torque_mean" in m for m in metrics)
+
+
+def effort_cells(m: dict) -> tuple[str, ...]:
+    """The effort columns of one row's metrics, '-' where absent: mean ± std across seeds for aggregated metrics,
+    else ± over episodes."""
     cells = []
-    for key, fmt in (("torque_mean", "{:.4f}"), ("work_mean", "{:.3f}"), ("spikes_mean", "{:.0f}")):
+    for key, fmt in EFFORT_FORMATS.items():
         if key not in m:
             cells.append("-")
             continue
@@ -56,7 +64,9 @@ def effort_cells(m: dict) -> tuple[str, str, str]:
     return tuple(cells)
 
 
-EFFORT_HEADER = " Mean \\|Γ\\| (N·m) | Work (J) | Spikes |"
+def md_cells(cells) -> str:
+    """Markdown cells to append to a row that ends in '|': ' a | b |' (an empty cell as ' |')."""
+    return "".join(f" {c} |" if c else " |" for c in cells)
 
 
 def _pm(value: float, spread: float | None, pct: bool) -> str:
@@ -109,16 +119,16 @@ def compare(which: str, metrics_files: list[str | Path]) -> str:
                 raise SystemExit(f"error: {source[key]} and {f} both hold the row {key!r}: evaluate that row's "
                                  "runs together (evaluate.py \"checkpoint=[...]\") and give its metrics.json once.")
             ours[key], source[key] = row["metrics"], f
-    effort = any("torque_mean" in m for m in ours.values())  # evaluations since the effort figures came
+    effort = has_effort(ours.values())
     lines = [f"| {first} | | training seeds | Success Rate ↑ | Game Time (s) ↓ | Total Reward ↑ | Silence Rate ↑ |"
-             + (EFFORT_HEADER if effort else ""), "|---|---|---|---|---|---|---|" + ("---|" * 3 if effort else "")]
-    more = lambda cells: "".join(f" {c} |" for c in cells) if effort else ""
+             + (EFFORT_HEADER if effort else ""), "|---|---|---|---|---|---|---|" + (EFFORT_RULE if effort else "")]
+    more = lambda cells: md_cells(cells) if effort else ""  # noqa: E731
     for label, (sr, gt, tr, si) in paper.items():
         lines.append(f"| {label} | paper | 5 | {_pm(*sr, True)} | {_pm(*gt, False)} | {_pm(*tr, False)} | "
-                     f"{_pm(si[0], si[1], True)} |" + more(("not reported",) * 3))
+                     f"{_pm(si[0], si[1], True)} |" + more(("not reported",) * len(EFFORT_KEYS)))
         keys = sorted((k for k in ours if k.startswith(label)), key=lambda k: (k != label, k))
         if not keys:
-            lines.append("| | **ours** | - | not run | | | |" + (" |" * 3 if effort else ""))
+            lines.append("| | **ours** | - | not run | | | |" + more(("",) * len(EFFORT_KEYS)))
         for key in keys:  # the row itself, then its variants ("Vanilla with PPO (torque_limit=50)", sampled actions)
             o_sr, o_gt, o_tr, o_si, seeds = _ours(ours[key])
             variant = key[len(label):].strip(" ,")

@@ -128,18 +128,20 @@ def make_actor_critic(obs_dim: int, action_dim: int, low: float, high: float, hi
                           device=device).to(dtype)
     # the normaliser sits inside the mirror: each image is normalised with the same statistics; without a mirror
     # the layers stay where checkpoints have them (norm, mlp[, head] in one Sequential)
-    sym = (lambda out_sign, *net: [Mirrored(nn.Sequential(*net), mirror[0], out_sign).to(device)]) if mirror \
-        else (lambda _, *net: list(net))
+    def sym(out_sign: list[float], *layers: nn.Module) -> list[nn.Module]:
+        return [Mirrored(nn.Sequential(*layers), mirror[0], out_sign).to(device)] if mirror else list(layers)
+
+    act_sign = list(mirror[1]) if mirror else []
     if distribution == "gaussian":
         policy_mlp = mlp(action_dim)
         head = AddStateIndependentNormalScale(action_dim, scale_mapping="exp", scale_lb=1e-8,
                                               init_value=float(log_std_init), device=device).to(dtype)
-        actor_net = nn.Sequential(*sym(mirror and mirror[1], norm, policy_mlp), head)
+        actor_net = nn.Sequential(*sym(act_sign, norm, policy_mlp), head)
         dist_class, dist_kwargs = IndependentNormal, {}
     else:
         policy_mlp = mlp(2 * action_dim)
-        out_sign = mirror and list(mirror[1]) + [1.0] * action_dim  # (loc, scale) halves: the scale is even
-        actor_net = nn.Sequential(*sym(out_sign, norm, policy_mlp), NormalParamExtractor())
+        # (loc, scale) halves: the scale is even
+        actor_net = nn.Sequential(*sym(act_sign + [1.0] * action_dim, norm, policy_mlp), NormalParamExtractor())
         dist_class, dist_kwargs = TanhNormal, {"low": low, "high": high}
     value_mlp = mlp(1)
     critic_net = nn.Sequential(*sym([1.0], norm, value_mlp))
