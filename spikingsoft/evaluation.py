@@ -9,7 +9,9 @@ Per episode (README, "Where the paper is vague"):
 Beside them, what the policy spends (not in the paper):
 - mean |torque|: the mean of |Γ_s| over the (substep, segment) pairs played, N·m;
 - work: the absolute work of the segment torques over the episode, J: the sum over played substeps and segments of
-  |Γ_s (ω_first − ω_last)·z| dt, ω taken at the end of each substep (`LoopState.work`);
+  |Γ_s (ω_first − ω_last)·z| dt, ω taken at the end of each substep (`LoopState.work`); undefined (NaN) for an
+  episode that ended destroyed, whose rod may spin at absurd but finite rates for a while before the destruction
+  check trips (one such 3x3 episode summed 1.8e13 J), so a method's work is the mean over its episodes not destroyed;
 - spikes (spiking controllers only): the (substep, segment) pairs at which the neuron fired, i.e. gave ±C_t.
 A method's row gives the success rate and the mean ± std over episodes of the others; several training seeds of
 one method give mean ± std across seeds (the paper's Tables I and II).
@@ -50,7 +52,7 @@ class Episodes:
     torque_mean: np.ndarray | None = None
     """(E,) mean |Γ_s| over the episode's played (substep, segment) pairs, N·m."""
     work: np.ndarray | None = None
-    """(E,) absolute work of the segment torques over the episode, J."""
+    """(E,) absolute work of the segment torques over the episode, J; NaN for a destroyed episode."""
     spikes: np.ndarray | None = None
     """(E,) spike count of the episode (the (substep, segment) pairs with a spike); None for a controller that
     does not spike."""
@@ -69,7 +71,8 @@ def run_label(controller: str, snake: str, seed, policy: str = "trained") -> str
 def episode_metrics(success, game_time, total_reward, silence, destroyed, torque_mean=None, work=None,
                     spikes=None) -> dict:
     """The paper's metrics of a set of episodes (numpy arrays (E,)): rates in [0, 1], times in s; then the effort
-    figures given (mean |Γ| N·m, work J, spikes: mean and std over episodes)."""
+    figures given (mean |Γ| N·m, work J, spikes: mean and std over episodes; the work's over the episodes with a
+    finite work, i.e. not destroyed, NaN if there are none)."""
     n = len(success)
     if n == 0:
         raise ValueError("no episodes")
@@ -83,7 +86,10 @@ def episode_metrics(success, game_time, total_reward, silence, destroyed, torque
     }
     for key, v in (("torque", torque_mean), ("work", work), ("spikes", spikes)):
         if v is not None:
-            out[f"{key}_mean"], out[f"{key}_std"] = float(np.mean(v)), float(np.std(v))
+            v = np.asarray(v, dtype=float)
+            v = v[np.isfinite(v)]
+            out[f"{key}_mean"], out[f"{key}_std"] = ((float(np.mean(v)), float(np.std(v))) if len(v)
+                                                     else (math.nan, math.nan))
     return out
 
 
@@ -146,7 +152,8 @@ def run_episodes(task: TargetReaching, policy: Policy, targets: Tensor, record: 
         out["destroyed"].append(task.destroyed[:k].cpu().numpy())
         out["closest"].append(closest[:k].cpu().numpy())
         out["torque_mean"].append((effort / (played_total * m).clamp(min=1))[:k].cpu().numpy())
-        out["work"].append(work[:k].cpu().numpy())
+        # a destroyed rod's work is not defined: it may have spun at absurd rates before the check tripped
+        out["work"].append(torch.where(task.destroyed, math.nan, work)[:k].cpu().numpy())
         # the non-silent (substep, segment) pairs: `silent` counts silent pairs / m
         out["spikes"].append((m * (played_total - silent)).round()[:k].cpu().numpy())
         if on_record is not None and traces:

@@ -52,11 +52,11 @@ def has_effort(metrics) -> bool:
 
 
 def effort_cells(m: dict) -> tuple[str, ...]:
-    """The effort columns of one row's metrics, '-' where absent: mean ± std across seeds for aggregated metrics,
-    else ± over episodes."""
+    """The effort columns of one row's metrics, '-' where absent or undefined (the work of a row whose every episode
+    was destroyed): mean ± std across seeds for aggregated metrics, else ± over episodes."""
     cells = []
     for key, fmt in EFFORT_FORMATS.items():
-        if key not in m:
+        if key not in m or m[key] != m[key]:  # absent or NaN
             cells.append("-")
             continue
         sd = m.get(key + "_seed_std") if "seeds" in m else m.get(key.removesuffix("_mean") + "_std")

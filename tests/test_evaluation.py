@@ -32,6 +32,21 @@ def test_metrics_of_hand_made_episodes():
     assert m["success_rate"] == 0.5 and m["destruction_rate"] == 0.25
     assert m["game_time_mean"] == 32.5 and m["game_time_std"] == pytest.approx(np.std([10, 50, 20, 50]))
     assert m["total_reward_mean"] == pytest.approx(-1312.5) and m["silence_rate"] == 0.25
+    assert "work_mean" not in m  # no effort figures given
+
+
+def test_work_is_averaged_over_the_episodes_not_destroyed():
+    """A destroyed episode's work is NaN (its rod may have spun at absurd rates before the check tripped): the
+    mean and std are over the others, and a row whose every episode was destroyed shows '-'."""
+    kw = dict(success=np.array([True, False, False]), game_time=np.array([10.0, 50.0, 50.0]),
+              total_reward=np.zeros(3), silence=np.zeros(3), destroyed=np.array([False, True, False]),
+              torque_mean=np.array([0.1, 0.1, 0.05]))
+    m = Episodes(**kw, work=np.array([4.0, np.nan, 8.0])).metrics()
+    assert m["work_mean"] == 6.0 and m["work_std"] == 2.0 and m["torque_mean"] == pytest.approx(0.25 / 3)
+    gone = Episodes(**{**kw, "destroyed": np.ones(3, dtype=bool)}, work=np.full(3, np.nan)).metrics()
+    assert np.isnan(gone["work_mean"])
+    row = table([("Random action", gone)], "Algorithm").splitlines()[2]
+    assert row.endswith("| 0.0833 ± 0.0236 | - | - |")
 
 
 def test_aggregate_and_table_layout():
@@ -74,6 +89,8 @@ def test_episode_metrics_on_scripted_episodes():
     assert eps.silence[2] == 1.0 and eps.silence[0] == 0.0  # zero torque everywhere / never zero
     assert eps.torque_mean[0] == pytest.approx(0.1, rel=1e-12) and eps.torque_mean[2] == 0.0  # |Γ| by hand
     assert eps.work[0] > 0 and eps.work[2] == 0.0 and eps.spikes is None  # the torque controller does not spike
+    assert np.isnan(eps.work[1])  # a destroyed episode's work is undefined
+    assert eps.metrics()["work_mean"] == pytest.approx(eps.work[0] / 2, rel=1e-12)  # over the two not destroyed
     assert eps.total_reward[1] < -5000
     # the idle snake lies still: two steps of -l² with l = 9
     assert eps.total_reward[2] == pytest.approx(-2 * 81.0, rel=1e-6)
