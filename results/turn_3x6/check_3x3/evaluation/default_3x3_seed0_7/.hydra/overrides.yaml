@@ -1,0 +1,4 @@
+- checkpoint=[results/table1/runs/dts_3x3_seed0/snapshots/checkpoint_3006464.pt,results/table1/runs/dts_3x3_seed0/checkpoint.pt]
+- episodes=1000
+- eval_seed=7
+- threads=1
