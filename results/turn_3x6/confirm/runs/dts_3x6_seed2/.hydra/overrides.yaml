@@ -1,0 +1,4 @@
+- snake=3x6
+- ppo.mirror=true
+- seed=2
+- threads=1
