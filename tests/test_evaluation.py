@@ -179,10 +179,13 @@ def test_evaluate_checkpoint_writes_table_metrics_and_recording(trained_run, tmp
     rows = (out / "episodes_dts_3x3_seed0.csv").read_text().splitlines()
     assert len(rows) == 4 and rows[0].endswith(",destroyed,closest,torque_mean,work,spikes")
     header = rows[0].split(",")
-    for row in rows[1:]:  # dts: every non-zero torque is a spike of C_t = 0.1 N·m
-        e = dict(zip(header, row.split(",")))
+    episodes = [dict(zip(header, row.split(","))) for row in rows[1:]]
+    for e in episodes:  # dts: every non-zero torque is a spike of C_t = 0.1 N·m
         assert float(e["torque_mean"]) == pytest.approx(0.1 * (1 - float(e["silence"])), rel=1e-5)
-        assert float(e["work"]) > 0 and int(e["spikes"]) > 0
+        # 0.3 s of 1 ms substeps on 3 segments: 900 pairs, the non-silent ones spikes; torques do work, silence none
+        assert int(e["spikes"]) == round(900 * (1 - float(e["silence"])))
+        assert (float(e["work"]) > 0) == (int(e["spikes"]) > 0)
+    assert any(int(e["spikes"]) > 0 for e in episodes)
     run_m = m["runs"][0]["metrics"]
     assert {"torque_mean", "torque_std", "work_mean", "work_std", "spikes_mean", "spikes_std"} <= set(run_m)
     assert (out / "table.md").read_text().splitlines()[0].endswith("| Mean \\|Γ\\| (N·m) | Work (J) | Spikes |")
