@@ -16,7 +16,7 @@ import torch
 from spikingsoft.errors import ConfigError
 from spikingsoft.training import checkpoint as ckpt_io
 from spikingsoft.training.flat_params import flatten_parameters
-from spikingsoft.training.networks import make_actor_critic
+from spikingsoft.training.networks import Mirrored, make_actor_critic
 from spikingsoft.training.ppo import PPOConfig, Trainer, flat_adam_state
 from spikingsoft.training.reward_norm import ReturnNorm
 
@@ -145,6 +145,29 @@ def test_default_recipe_is_torchrl_and_the_dataclass_is_the_config():
     assert smoke["ppo"]["distribution"] == "gaussian"
     old = PPOConfig.from_dict(compose_config("dts", "3x3", ["ppo=tanh_normal"])["ppo"])
     assert (old.distribution, old.reward_norm, old.lr, old.minibatch_size) == ("tanh_normal", "scale", 1e-3, 512)
+    assert c.mirror and not old.mirror  # mirror-symmetric since 2026-12-21; the recipe before 2026-12-17 was not
+    # ppo=unmirrored: the default as it was from 2026-12-17 to 2026-12-21, every other key the same
+    plain = compose_config("dts", "3x3", ["ppo=unmirrored"])
+    assert plain["ppo"]["mirror"] is False and plain["num_envs"] == cfg["num_envs"]
+    assert {k: v for k, v in plain["ppo"].items() if k != "mirror"} == \
+        {k: v for k, v in cfg["ppo"].items() if k != "mirror"}
+
+
+def test_a_run_saved_before_the_mirror_key_resumes_and_plays_unmirrored(tmp_path):
+    cfg = tiny_cfg(total=16)
+    t = Trainer(cfg, tmp_path)
+    t.train(progress=False)
+    assert any(isinstance(m, Mirrored) for m in t.actor.modules())  # the default recipe's actor is mirrored
+    ck = ckpt_io.load(tmp_path)
+    ck["config"]["ppo"] = {k: v for k, v in ck["config"]["ppo"].items() if k != "mirror"}  # as written before it
+    plain = Trainer({**cfg, "ppo": {**cfg["ppo"], "mirror": False}}, tmp_path / "plain")
+    ck["actor"], ck["critic"] = plain.actor.state_dict(), plain.critic.state_dict()
+    ck["optimizer"] = plain.optim.state_dict()
+    ck["config"]["ppo"]["total_frames"] = 32
+    r = Trainer(ck["config"], tmp_path, resume=ck)
+    assert not r.ppo.mirror and not any(isinstance(m, Mirrored) for m in r.actor.modules())
+    r.train(progress=False)
+    assert ckpt_io.load(tmp_path)["frames"] == 32
 
 
 def test_ppo_sb3_without_stable_baselines3_says_how_to_install(tmp_path, monkeypatch):

@@ -38,3 +38,4 @@ ppo:
   reward_norm: scale
   log_std_init: 0.0
   compile: false
+  mirror: false

@@ -37,7 +37,7 @@ ppo:
   distribution: gaussian   # state-independent log std, unsquashed; the controller clips to its action box
   init: orthogonal         # gains sqrt(2) hidden, 0.01 policy head, 1 value head
   log_std_init: 0.0
-  mirror: false            # true: actor and critic mirror-symmetric (y -> -y) by construction; dts and torque
+  mirror: true             # actor and critic mirror-symmetric (y -> -y) by construction (dts, torque; cpg: plain MLPs); ppo=unmirrored: off
   obs_norm: diag           # running mean/std per feature, clipped to +-10
   obs_norm_update: rollout # its statistics learn after each update; step: at every env step, as SB3's VecNormalize
   update_threads: 1        # the PPO update's torch threads (64-sample minibatches gain nothing from more)

@@ -125,11 +125,12 @@ class PPOConfig:
     """When the observation statistics learn: `rollout`, once per iteration after the update (the policy carries
     the normaliser and acts on raw observations); `step`, at every env step before the policy acts, as
     Stable-Baselines3's VecNormalize (step_norm.StepObsNorm: the normalised observations are stored and trained on)."""
-    mirror: bool = False
+    mirror: bool = True
     """Mirror-symmetric actor and critic (networks.Mirrored): each averages its 2x64 MLP over the observation and its
     mirror image (y -> -y), so a policy that learns to turn one way turns the other way too (results/turn_3x6/).
     obs_norm_update=rollout only; a controller without the symmetry (cpg: its initial extensor bias) gets plain MLPs
-    (`networks.mirror_signs`). Off in the default recipe until its 1e7 confirmation; runs before the key: off."""
+    (`networks.mirror_signs`). On in the default recipe since 2026-12-21 (`ppo=unmirrored`: off); runs before the key:
+    off."""
     checkpoint_every: int = 20
     snapshots: tuple[int, ...] = ()
     """Frame counts at which a copy of the checkpoint is kept as snapshots/checkpoint_<frames>.pt (the first

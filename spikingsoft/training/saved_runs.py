@@ -8,8 +8,9 @@ actor: `trained_actor`), so neither imports the other for it.
 from __future__ import annotations
 
 BEFORE_RECIPE_KEYS = {"distribution": "tanh_normal", "init": "default", "adam_eps": 1e-8, "reward_norm": "scale",
-                      "log_std_init": 0.0, "compile": False, "obs_norm_update": "rollout"}
-"""What a run whose config lacks these keys (written before 2026-12-17) trained with."""
+                      "log_std_init": 0.0, "compile": False, "obs_norm_update": "rollout",
+                      "mirror": False}
+"""What a run whose config lacks these keys (written before 2026-12-17; `mirror`: before 2026-12-21) trained with."""
 
 
 def saved_recipe(ppo: dict) -> dict:
