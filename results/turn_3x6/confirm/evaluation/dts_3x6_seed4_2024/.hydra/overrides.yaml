@@ -1,0 +1,4 @@
+- checkpoint=[results/turn_3x6/confirm/runs/dts_3x6_seed4]
+- episodes=1000
+- eval_seed=2024
+- threads=1

@@ -1,0 +1,4 @@
+- snake=3x6
+- ppo.mirror=true
+- seed=4
+- threads=1
