@@ -1,0 +1,3 @@
+- ppo.mirror=true
+- seed=0
+- threads=1

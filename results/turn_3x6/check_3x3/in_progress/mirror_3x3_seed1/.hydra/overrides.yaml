@@ -1,0 +1,3 @@
+- ppo.mirror=true
+- seed=1
+- threads=1
