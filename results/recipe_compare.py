@@ -66,6 +66,15 @@ def bucket(frames: int) -> int:
     return int(round(frames / 1e5) * 1e5)
 
 
+def by_bucket(g: dict[int, dict]) -> dict[int, list[float]]:
+    """{snapshot frames (bucketed): the group's success at it, one per run evaluated there}."""
+    out: dict[int, list[float]] = {}
+    for r in g.values():
+        for f, v in r["points"].items():
+            out.setdefault(bucket(f), []).append(v)
+    return out
+
+
 def label(frames: int) -> str:
     """1000000 -> '1e6', 10000000 -> '1e7'."""
     return f"{frames:.0e}".replace("e+0", "e").replace("e+", "e")
@@ -94,10 +103,11 @@ def report(groups: dict[str, dict[int, dict]], bar: float | None) -> str:
             md.append(f"| {name} | {seed} | " + " | ".join(pct(by.get(f)) for f in frames) + " | "
                       + (f"{pct(s['success_behind'])} ({s['behind_left']} : {s['behind_right']}) | {s['failed']}: "
                          f"{s['near_miss']} / {s['far']} / {s['destroyed']} |" if s else "- | - |"))
+    bucketed = {name: by_bucket(g) for name, g in groups.items()}
     md += ["", "| frames | " + " | ".join(f"{n}: mean ± std (seeds)" for n in names) + " | Welch t, p |",
            "|---|" + "---|" * len(names) + "---|"]
     for f in frames:
-        vals = [[v for r in g.values() for fr, v in r["points"].items() if bucket(fr) == f] for g in groups.values()]
+        vals = [bucketed[name].get(f, []) for name in names]
         if not all(vals):
             continue
         cells = [f"{pct(statistics.fmean(v))} ± {100 * statistics.pstdev(v):.1f} ({len(v)})" for v in vals]
@@ -128,10 +138,7 @@ def plot(groups: dict[str, dict[int, dict]], out: str, title: str) -> None:
             pts = sorted(r["points"].items())
             ax.plot([f / 1e6 for f, _ in pts], [100 * v for _, v in pts], "o-", color=color, lw=0.8, ms=3,
                     alpha=0.6)
-        means = {}
-        for r in g.values():
-            for f, v in r["points"].items():
-                means.setdefault(bucket(f), []).append(v)
+        means = by_bucket(g)
         fs = sorted(f for f, v in means.items() if len(v) == len(g))
         ax.plot([f / 1e6 for f in fs], [100 * statistics.fmean(means[f]) for f in fs], color=color, lw=2.5,
                 label=f"{name} ({len(g)} seeds)")
