@@ -108,3 +108,25 @@ def test_mirror_is_refused_or_left_out_where_it_cannot_hold(tmp_path):
     t.train(progress=False)
     cpg = build_task({"controller": {"name": "cpg"}, "num_envs": 2, "env": {"compile": False}})
     assert cpg.mirror() is None and checkpoint_policy(cpg, ckpt_io.load(tmp_path))(cpg.observation()).shape == (2, 6)
+
+
+def test_cpg_trains_the_same_run_with_and_without_mirror(tmp_path):
+    """cpg has no mirror symmetry, so the default recipe (ppo.mirror=true) and ppo=unmirrored train it alike: the
+    same actor, critic and frames after two updates, bit for bit. Table I's CPG row of the recipe before is
+    therefore also the new recipe's (results/tables_mirror_plan.txt)."""
+    states = []
+    for mirror in (True, False):
+        cfg = tiny_cfg(controller="cpg", total=32)
+        cfg["ppo"]["mirror"] = mirror
+        Trainer(cfg, tmp_path / str(mirror)).train(progress=False)
+        states.append(ckpt_io.load(tmp_path / str(mirror)))
+    a, b = states
+    assert a["frames"] == b["frames"] == 32
+    for part in ("actor", "critic"):
+        assert a[part].keys() == b[part].keys()
+        for k in a[part]:
+            assert torch.equal(a[part][k], b[part][k]), (part, k)
+    # it trained: the actor moved from its initial weights (a third run, zero frames, is the start)
+    t = Trainer(tiny_cfg(controller="cpg", total=32), tmp_path / "start")
+    assert any(not torch.equal(v, a["actor"][k]) for k, v in t.actor.state_dict().items()
+               if v.is_floating_point())
