@@ -20,6 +20,7 @@ import argparse
 import csv
 import glob
 import json
+import math
 import statistics
 import sys
 from pathlib import Path
@@ -62,8 +63,13 @@ def load_group(patterns: list[str]) -> dict[int, dict]:
 
 
 def bucket(frames: int) -> int:
-    """Frame counts of one snapshot across runs differ by an iteration (1007616, 1003520): round to 1e5."""
-    return int(round(frames / 1e5) * 1e5)
+    """The snapshot mark a frame count stands for, rounded to one significant digit: a snapshot is taken at the
+    first iteration at or past its mark, so runs differ by up to an update (8192 frames for the default, 1007616;
+    131,072 for ppo=gpu, 5111808 -> 5e6, 10092544 -> 1e7)."""
+    if frames <= 0:
+        return 0
+    unit = 10 ** int(math.floor(math.log10(frames)))
+    return int(round(frames / unit)) * unit
 
 
 def by_bucket(g: dict[int, dict]) -> dict[int, list[float]]:

@@ -61,3 +61,13 @@ def test_a_checkpoint_evaluated_twice_or_no_folder_is_refused(tmp_path):
     assert r.returncode == 1 and "no evaluation folder" in r.stderr
     r = compare("--group", "new", str(tmp_path / "a" / "x"), "--bar", "88")
     assert r.returncode == 2 and "--bar 88.0 is not a success rate" in r.stderr
+
+
+def test_snapshots_of_a_large_update_share_the_column_of_their_mark():
+    """ppo=gpu's snapshots come up to an update (131,072 frames) past their mark; the default's 8192."""
+    sys.path.insert(0, str(ROOT / "results"))
+    from recipe_compare import bucket, label
+
+    assert [label(bucket(f)) for f in (1007616, 1048576, 2998272, 3014656, 5111808, 7077888, 10002432, 10092544)] \
+        == ["1e6", "1e6", "3e6", "3e6", "5e6", "7e6", "1e7", "1e7"]
+    assert bucket(7004160) == 7_000_000 and bucket(0) == 0
