@@ -57,8 +57,11 @@ def test_mirrored_actor_and_critic_are_equivariant():
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
         y, ym = (actor(TensorDict({"observation": o}, [7]))["action"] for o in (x, xm))
         v, vm = (critic(TensorDict({"observation": o}, [7]))["state_value"] for o in (x, xm))
-    assert torch.equal(ym, y * torch.tensor(act_sign, dtype=torch.float64)) and float(y.abs().max()) > 0
-    assert torch.equal(v, vm)
+    # equal to round-off: the pair goes through each layer as one matrix product, and a GEMM kernel may round a
+    # row differently by its place in the batch (an AVX2 CPU does for batches of 7: 1 ulp; not for 8, 16, 64)
+    torch.testing.assert_close(ym, y * torch.tensor(act_sign, dtype=torch.float64), rtol=1e-13, atol=1e-15)
+    torch.testing.assert_close(v, vm, rtol=1e-13, atol=1e-15)
+    assert float(y.abs().max()) > 1e-3
     # the plain actor of the same seed is not: the symmetry comes from the construction
     plain, _, _ = make_actor_critic(t.obs_dim, t.action_dim, -3.25, 3.25, [64, 64], torch.float64)
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():

@@ -92,7 +92,9 @@ class RunningNorm(nn.Module):
 
 class Mirrored(nn.Module):
     """net made equivariant under a sign flip of its inputs and outputs: x -> (net(x) + out_sign ⊙ net(in_sign ⊙ x))
-    / 2, so that f(in_sign ⊙ x) = out_sign ⊙ f(x) exactly (for signs ±1). x (..., D_in) -> (..., D_out)."""
+    / 2, so that f(in_sign ⊙ x) = out_sign ⊙ f(x) for signs ±1, to round-off: exactly where the matrix products
+    round each row alike whatever its place in the batch (not always: an AVX2 CPU's GEMM rounds the rows of a
+    batch of 7 by 1 ulp apart). x (..., D_in) -> (..., D_out)."""
 
     def __init__(self, net: nn.Module, in_sign: list[float], out_sign: list[float]):
         super().__init__()
