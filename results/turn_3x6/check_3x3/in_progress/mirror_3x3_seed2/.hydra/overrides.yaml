@@ -1,0 +1,3 @@
+- ppo.mirror=true
+- seed=2
+- threads=1

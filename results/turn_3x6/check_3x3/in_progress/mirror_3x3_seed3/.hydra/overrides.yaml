@@ -1,0 +1,3 @@
+- ppo.mirror=true
+- seed=3
+- threads=1
