@@ -29,12 +29,12 @@ import sys
 from pathlib import Path
 
 SEEDS = range(5)
-CHECK_3X3 = "results/turn_3x6/check_3x3/runs"
-CHECK_3X3_CURVES = "results/turn_3x6/check_3x3"
-"""Runs evaluated by their queue on the validation targets: their curves on the fixed targets are made here."""
+CHECK_3X3 = "results/turn_3x6/check_3x3"
+"""The 3x3 check: its runs were evaluated by their queue on the validation targets, so their curves on the fixed
+targets are made here (evaluation/<run>_curve_2024/, curves_2024/<run>.csv)."""
 ROWS = {  # table -> (row label, run folders relative to the repository root)
     "table1": [
-        ("SpikingSoft (dts)", [f"{CHECK_3X3}/mirror_3x3_seed{s}" for s in SEEDS]),
+        ("SpikingSoft (dts)", [f"{CHECK_3X3}/runs/mirror_3x3_seed{s}" for s in SEEDS]),
         ("vanilla, ±0.1 N·m", [f"results/table1/mirror/runs/torque_3x3_seed{s}" for s in SEEDS]),
         ("vanilla, ±50 N·m", [f"results/table1/mirror/runs/torque50_3x3_seed{s}" for s in SEEDS]),
         # cpg has no mirror symmetry: the new recipe trains it as the recipe before (tests/test_mirror.py)
@@ -42,7 +42,7 @@ ROWS = {  # table -> (row label, run folders relative to the repository root)
     ],
     "table2": [
         ("1x3, L 2 m", [f"results/table2/mirror/runs/dts_1x3_seed{s}" for s in SEEDS]),
-        ("3x3, L 6 m", [f"{CHECK_3X3}/mirror_3x3_seed{s}" for s in SEEDS]),
+        ("3x3, L 6 m", [f"{CHECK_3X3}/runs/mirror_3x3_seed{s}" for s in SEEDS]),
         ("5x3, L 10 m", [f"results/table2/mirror/runs/dts_5x3_seed{s}" for s in SEEDS]),
         ("3x6, L 6 m", [f"results/turn_3x6/confirm/runs/dts_3x6_seed{s}" for s in SEEDS]),
     ],
@@ -53,12 +53,12 @@ FIGURE_BY = {"table1": "method", "table2": "size"}
 
 def curve_here(run: str) -> bool:
     """Whether `run`'s success-against-frames curve on the fixed targets is made by this script."""
-    return run.startswith(CHECK_3X3 + "/")
+    return run.startswith(f"{CHECK_3X3}/runs/")
 
 
 def curve_csv(run: str) -> str:
     """The curve CSV (python -m spikingsoft.paper curve) of `run` on the fixed targets."""
-    return f"{CHECK_3X3_CURVES}/curves_2024/{Path(run).name}.csv" if curve_here(run) else f"{run}/success_vs_frames.csv"
+    return f"{CHECK_3X3}/curves_2024/{Path(run).name}.csv" if curve_here(run) else f"{run}/success_vs_frames.csv"
 
 
 def snapshots(run: str, root: Path) -> list[str]:
@@ -91,7 +91,7 @@ def commands(table: str, episodes: int = 1000, threads: int = 1, python: str = s
             metrics.append(f"{ev}/{name}/metrics.json")
     cmds.append([python, "-m", "spikingsoft.paper", table, *metrics, "--out", f"{out}/table.md"])
     for run in [r for r in runs if curve_here(r) and not (root / curve_csv(r)).is_file()]:
-        at = f"{CHECK_3X3_CURVES}/evaluation/{Path(run).name}_curve_2024"
+        at = f"{CHECK_3X3}/evaluation/{Path(run).name}_curve_2024"
         cmds.append([python, "evaluate.py", f"checkpoint=[{','.join([*snapshots(run, root), run])}]", *common,
                      f"hydra.run.dir={at}"])
         cmds.append([python, "-m", "spikingsoft.paper", "curve", f"{at}/metrics.json", "--out", curve_csv(run)])
