@@ -1,0 +1,3 @@
+- ppo.mirror=true
+- seed=4
+- threads=1
