@@ -20,7 +20,6 @@ import argparse
 import csv
 import glob
 import json
-import math
 import statistics
 import sys
 from pathlib import Path
@@ -68,8 +67,8 @@ def bucket(frames: int) -> int:
     131,072 for ppo=gpu, 5111808 -> 5e6, 10092544 -> 1e7)."""
     if frames <= 0:
         return 0
-    unit = 10 ** int(math.floor(math.log10(frames)))
-    return int(round(frames / unit)) * unit
+    unit = 10 ** (len(str(int(frames))) - 1)  # the leading digit's place, in integers
+    return round(frames / unit) * unit
 
 
 def by_bucket(g: dict[int, dict]) -> dict[int, list[float]]:
