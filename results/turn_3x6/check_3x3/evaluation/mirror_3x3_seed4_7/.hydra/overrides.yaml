@@ -1,0 +1,4 @@
+- checkpoint=[results/turn_3x6/check_3x3/runs/mirror_3x3_seed4]
+- episodes=1000
+- eval_seed=7
+- threads=1
