@@ -16,6 +16,10 @@ import sys
 from pathlib import Path
 
 
+NEAR_MISS = 0.5
+"""m: a failure whose head came closer than this to the target at some time in the episode is a near miss."""
+
+
 def split(rows: list[dict]) -> dict:
     """The counts and rates for one evaluation's episodes (rows of its episodes CSV, as strings)."""
     failed = [r for r in rows if r["success"] == "0"]
@@ -28,7 +32,7 @@ def split(rows: list[dict]) -> dict:
     return {
         "episodes": len(rows),
         "failed": len(failed),
-        "near_miss": sum(float(r["closest"]) < 0.5 for r in failed),
+        "near_miss": sum(float(r["closest"]) < NEAR_MISS for r in failed),
         "far": sum(float(r["closest"]) >= 2.0 for r in failed),
         "destroyed": sum(r["destroyed"] == "1" for r in rows),
         "behind": len(behind),

@@ -4,6 +4,7 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEC = importlib.util.spec_from_file_location("near_miss_time", ROOT / "results" / "near_miss_time.py")
@@ -43,3 +44,40 @@ def test_replay_of_committed_failures_fails_by_50_s_and_touches_later():
     assert (success & (game_time <= 50.0)).sum() <= 2, (success, game_time)
     assert (success & (game_time > 50.0)).sum() >= 3, (success, game_time)
     assert (game_time <= 100.0 + 1e-9).all()
+
+
+RUN = ROOT / "results" / "table1" / "runs" / "dts_3x3_seed0"  # a committed run at 10,002,432 frames
+
+
+def _evaluation(tmp_path, frames: int, rows: str, time_limit: float = 50.0):
+    """An episodes CSV with its metrics.json, as evaluate.py writes them, for a run at `frames`."""
+    csv = tmp_path / "episodes_dts_3x3_seed0.csv"
+    csv.write_text(HEAD + rows)
+    (tmp_path / "metrics.json").write_text(
+        '{"time_limit": %s, "runs": [{"label": "dts_3x3_seed0", "frames": %d}]}' % (time_limit, frames))
+    return csv
+
+
+def test_main_prints_a_row_per_run_under_a_header_of_as_many_columns(tmp_path, capsys):
+    csv = _evaluation(tmp_path, 10002432, "0,3.0,1.0,1,10.0,-100,0.2,0,0.20\n")  # no failures: nothing to replay
+    nmt.main([str(RUN), str(csv)])
+    head, rule, row = capsys.readouterr().out.splitlines()
+    assert head == "| run | closest approach | replayed | touched by 50 s / 60 s / 75 s / 100 s | never | median late touch |"
+    assert row == "| table1/dts_3x3_seed0 | none | 0 | - | - | - |"
+    assert head.count("|") == rule.count("|") == row.count("|")
+
+
+def test_main_refuses_an_evaluation_of_another_checkpoint_a_short_limit_and_a_bare_csv(tmp_path, capsys):
+    rows = "0,3.0,1.0,0,50.0,-100,0.2,0,0.40\n"
+    with pytest.raises(SystemExit):  # a 3e6 snapshot's evaluation beside the 1e7 run
+        nmt.main([str(RUN), str(_evaluation(tmp_path, 3006464, rows))])
+    assert "is the evaluation of a checkpoint at 3006464 frames" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        nmt.main([str(RUN), str(_evaluation(tmp_path, 10002432, rows)), "--limit", "70"])
+    assert "--limit 70 is not past the last mark, 75 s" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        nmt.main([str(RUN), str(_evaluation(tmp_path, 10002432, rows, time_limit=30.0))])
+    assert "was played with a 30 s limit" in capsys.readouterr().err
+    (tmp_path / "metrics.json").unlink()
+    with pytest.raises(SystemExit, match="no metrics.json beside it"):
+        nmt.main([str(RUN), str(tmp_path / "episodes_dts_3x3_seed0.csv")])
