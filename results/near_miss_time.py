@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from spikingsoft.config import build_task, set_threads  # noqa: E402
-from spikingsoft.evaluation import checkpoint_policy, run_episodes  # noqa: E402
+from spikingsoft.evaluation import checkpoint_policy, protocol_config, run_episodes  # noqa: E402
 from spikingsoft.training import checkpoint as ckpt_io  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "results"))
@@ -68,8 +68,8 @@ def replay(run: Path, targets: np.ndarray, limit: float, batch: int = 64,
     width the rounding differs from the evaluation's batches more) and the evaluation's `env_overrides`."""
     ck = ckpt_io.load(run)
     cfg = ck["config"]
-    env = {**cfg.get("env", {}), "compile": True, "kernel": "auto", **(env_overrides or {}), "time_limit": limit}
-    cfg = {**cfg, "env": env, "device": "cpu"}  # the physics evaluate.py plays (conf/evaluate.yaml)
+    cfg = protocol_config(cfg, MARKS[0], env_overrides)
+    cfg["env"]["time_limit"] = limit
     task = build_task(cfg, num_envs=max(16, min(batch, targets.shape[1])), seed=0)
     eps = run_episodes(task, checkpoint_policy(task, ck), torch.as_tensor(targets, dtype=torch.float64))
     return eps.success.astype(bool), eps.game_time

@@ -19,8 +19,8 @@ from .errors import ConfigError
 from .files import warn_if_short, write_text
 from .paper import size_label
 from .settings import whole_number
-from .evaluation import (aggregate, checkpoint_policy, evaluation_targets, random_policy, run_episodes, run_label,
-                         table)
+from .evaluation import (aggregate, checkpoint_policy, evaluation_targets, protocol_config, random_policy,
+                         run_episodes, run_label, table)
 from .training import checkpoint as ckpt_io
 
 METHOD_NAMES = {"dts": "SpikingSoft controller with PPO", "torque": "Vanilla with PPO",
@@ -96,9 +96,8 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
     from .recording import Recorder
 
     episodes = c["episodes"]
-    env_cfg = {**run_cfg.get("env", {}), "time_limit": c["env"]["time_limit"],
-               "compile": c["env"].get("compile", True), "kernel": c["env"].get("kernel", "auto"), **(env_over or {})}
-    cfg = {**run_cfg, "env": env_cfg, "device": c.get("device", "cpu")}
+    cfg = protocol_config(run_cfg, c["env"]["time_limit"], env_over, c.get("device", "cpu"),
+                          c["env"].get("compile", True), c["env"].get("kernel", "auto"))
     task = build_task(cfg, num_envs=min(c["batch"], episodes), seed=c["eval_seed"])
     if ck is None:
         policy = random_policy(task, c["eval_seed"] + 1)

@@ -93,6 +93,16 @@ def episode_metrics(success, game_time, total_reward, silence, destroyed, torque
     return out
 
 
+def protocol_config(run_cfg: dict, time_limit: float = 50.0, env_overrides: dict | None = None,
+                    device: str = "cpu", compile: bool = True, kernel: str = "auto") -> dict:
+    """A trained run's config (its checkpoint's "config") as evaluate.py plays it: the evaluation's time limit (s)
+    and physics (torch.compile, the inner-loop kernel: conf/evaluate.yaml's), then `env_overrides` (env settings
+    given for the evaluation, e.g. a success radius), on `device`; everything else as trained."""
+    env = {**run_cfg.get("env", {}), "time_limit": time_limit, "compile": compile, "kernel": kernel,
+           **(env_overrides or {})}
+    return {**run_cfg, "env": env, "device": device}
+
+
 def evaluation_targets(n: int, seed: int, center=(4.0, 0.0), radius: float = 8.0) -> Tensor:
     """(2, n) float64 targets, uniform over the disk, from a fixed seed: every method meets the same targets."""
     g = torch.Generator().manual_seed(seed)

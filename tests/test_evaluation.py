@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from spikingsoft.config import build_task
-from spikingsoft.evaluation import Episodes, aggregate, evaluation_targets, run_episodes, table
+from spikingsoft.evaluation import Episodes, aggregate, evaluation_targets, protocol_config, run_episodes, table
 from snake_shapes import mid_step_touch
 from spikingsoft.training.ppo import Trainer
 
@@ -22,6 +22,20 @@ def torque_task(num_envs, time_limit=1.0, limit=0.1):
     return build_task({"controller": {"name": "torque", "torque_limit": limit}, "snake": {},
                        "env": {"compile": False, "time_limit": time_limit}, "num_envs": num_envs,
                        "dtype": "float64"})
+
+
+def test_protocol_config_plays_a_run_as_evaluate_py_does():
+    """A run trained with a shorter limit and the torch kernel is evaluated at 50 s on evaluate.py's physics, with
+    the evaluation's env overrides on top and everything else as trained."""
+    run = {"controller": {"name": "dts"}, "snake": {"segments": 3}, "device": "cuda", "seed": 4,
+           "env": {"time_limit": 15.0, "compile": False, "kernel": "torch", "success_radius": 0.25, "control_hz": 2.0}}
+    cfg = protocol_config(run, 50.0, {"success_radius": 0.5})
+    assert cfg["env"] == {"time_limit": 50.0, "compile": True, "kernel": "auto", "success_radius": 0.5,
+                          "control_hz": 2.0}
+    assert cfg["device"] == "cpu" and cfg["controller"] == run["controller"] and cfg["seed"] == 4
+    assert run["env"]["time_limit"] == 15.0, "the run's config is not changed"
+    assert protocol_config(run, 30.0, device="cuda", compile=False, kernel="fused")["env"] == {
+        **run["env"], "time_limit": 30.0, "kernel": "fused"}
 
 
 def test_metrics_of_hand_made_episodes():

@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from spikingsoft.config import build_task
-from spikingsoft.evaluation import checkpoint_policy, evaluation_targets, run_episodes
+from spikingsoft.evaluation import checkpoint_policy, evaluation_targets, protocol_config, run_episodes
 from spikingsoft.training import checkpoint as ckpt_io
 
 from replay import same_arithmetic, within_noise
@@ -61,8 +61,7 @@ def test_committed_run_replays_its_evaluation(run):
     assert len(rows) == entry["metrics"]["episodes"] == 1000
     assert entry["frames"] == ck["frames"], "metrics.json and checkpoint.pt are of the same training"
     assert sum(int(r["success"]) for r in rows) / 1000 == pytest.approx(entry["metrics"]["success_rate"])
-    cfg = ck["config"]
-    cfg = {**cfg, "env": {**cfg.get("env", {}), "time_limit": LIMIT}, "device": "cpu"}
+    cfg = protocol_config(ck["config"], LIMIT)
     task = build_task(cfg, num_envs=EPISODES, seed=EVAL_SEED)
     targets = evaluation_targets(1000, EVAL_SEED, task.cfg.target_center, task.cfg.target_radius)[:, :EPISODES]
     for r, (x, y) in zip(rows, targets.T.tolist()):

@@ -18,7 +18,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from spikingsoft.config import build_task  # noqa: E402
-from spikingsoft.evaluation import checkpoint_policy, evaluation_targets  # noqa: E402
+from spikingsoft.evaluation import checkpoint_policy, evaluation_targets, protocol_config  # noqa: E402
 from spikingsoft.files import write_text  # noqa: E402
 from spikingsoft.training import checkpoint as ckpt_io  # noqa: E402
 
@@ -31,7 +31,7 @@ def torques_used(run: Path, episodes: int) -> np.ndarray:
     cfg = ck["config"]
     if cfg["controller"]["name"] != "torque":
         raise SystemExit(f"error: {run} is a {cfg['controller']['name']} run; this counts vanilla torque runs' actions.")
-    cfg = {**cfg, "env": {**cfg.get("env", {}), "time_limit": LIMIT}, "device": "cpu"}
+    cfg = protocol_config(cfg, LIMIT)
     task = build_task(cfg, num_envs=episodes, seed=EVAL_SEED)
     targets = evaluation_targets(1000, EVAL_SEED, task.cfg.target_center, task.cfg.target_radius)[:, :episodes]
     policy = checkpoint_policy(task, ck)
