@@ -1,0 +1,4 @@
+- checkpoint=[results/turn_3x6/check_3x3/runs/mirror_3x3_seed1/snapshots/checkpoint_1007616.pt,results/turn_3x6/check_3x3/runs/mirror_3x3_seed1/snapshots/checkpoint_3006464.pt,results/turn_3x6/check_3x3/runs/mirror_3x3_seed1/snapshots/checkpoint_5005312.pt,results/turn_3x6/check_3x3/runs/mirror_3x3_seed1/snapshots/checkpoint_7004160.pt,results/turn_3x6/check_3x3/runs/mirror_3x3_seed1]
+- episodes=1000
+- eval_seed=2024
+- threads=1
