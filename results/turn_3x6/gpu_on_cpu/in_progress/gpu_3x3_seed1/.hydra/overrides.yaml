@@ -1,0 +1,4 @@
+- ppo=gpu
+- device=cpu
+- seed=1
+- threads=1

@@ -1,0 +1,4 @@
+- ppo=gpu
+- device=cpu
+- seed=0
+- threads=1

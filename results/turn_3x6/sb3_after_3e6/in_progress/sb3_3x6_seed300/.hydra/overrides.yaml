@@ -1,0 +1,4 @@
+- ppo=sb3
+- snake=3x6
+- seed=300
+- threads=1
