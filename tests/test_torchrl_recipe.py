@@ -266,14 +266,16 @@ def test_default_path_and_shipped_policies_need_no_stable_baselines3(tmp_path):
                             f"hydra.run.dir={run}"], cwd=root, capture_output=True, text=True, timeout=300)
     assert train.returncode == 0, train.stderr[-2000:]
     assert ckpt_io.load(run)["frames"] == 16
-    sb3_run = "results/table1/ppo_sb3/runs/dts_3x3_seed2"
+    shipped_seed = json.loads((root / "pretrained" / "index.json").read_text())["dts_3x3"]["seed"]
+    sb3_seed = next(s for s in (0, 1, 2) if s != shipped_seed)  # another seed: the two labels stay apart
+    sb3_run = f"results/table1/ppo_sb3/runs/dts_3x3_seed{sb3_seed}"
     assert ckpt_io.load(root / sb3_run)["policy_format"] == "sb3"  # trained by SB3
     ev = subprocess.run([sys.executable, "-c", block, "evaluate.py", f"checkpoint=[pretrained/dts_3x3,{sb3_run}]",
                          "episodes=2", "batch=2", "threads=1", f"hydra.run.dir={tmp_path / 'eval'}"], cwd=root,
                         capture_output=True, text=True, timeout=300)
     assert ev.returncode == 0, ev.stderr[-2000:]
     played = json.loads((tmp_path / "eval" / "metrics.json").read_text())["runs"]
-    assert [r["label"] for r in played] == ["dts_3x3_seed1", "dts_3x3_seed2"]
+    assert [r["label"] for r in played] == [f"dts_3x3_seed{shipped_seed}", f"dts_3x3_seed{sb3_seed}"]
     sb3 = subprocess.run([sys.executable, "-c", block, "train.py", "ppo=sb3", f"hydra.run.dir={tmp_path / 'sb3'}"],
                          cwd=root, capture_output=True, text=True, timeout=300)
     assert sb3.returncode != 0 and "Traceback" not in sb3.stderr
