@@ -1,0 +1,5 @@
+- ppo=gpu
+- device=cpu
+- ppo.minibatch_size=1024
+- seed=0
+- threads=1
