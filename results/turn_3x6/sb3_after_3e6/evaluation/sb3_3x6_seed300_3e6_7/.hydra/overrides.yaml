@@ -1,0 +1,4 @@
+- checkpoint=results/turn_3x6/sb3_after_3e6/in_progress/sb3_3x6_seed300/snapshots/checkpoint_3006464.pt
+- episodes=1000
+- eval_seed=7
+- threads=1

@@ -1,0 +1,4 @@
+- ppo=sb3
+- snake=3x6
+- seed=301
+- threads=1
