@@ -1,0 +1,4 @@
+- checkpoint=[results/turn_3x6/sb3_after_3e6/runs/sb3_3x6_seed301/snapshots/checkpoint_1007616.pt,results/turn_3x6/sb3_after_3e6/runs/sb3_3x6_seed301/snapshots/checkpoint_3006464.pt]
+- episodes=1000
+- eval_seed=2024
+- threads=1
