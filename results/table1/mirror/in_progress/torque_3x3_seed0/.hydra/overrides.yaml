@@ -1,0 +1,3 @@
+- controller=torque
+- seed=0
+- threads=1
