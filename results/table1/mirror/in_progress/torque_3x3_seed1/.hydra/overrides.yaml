@@ -1,0 +1,3 @@
+- controller=torque
+- seed=1
+- threads=1
