@@ -1,0 +1,4 @@
+- controller=torque
+- controller.torque_limit=50
+- seed=1
+- threads=1
