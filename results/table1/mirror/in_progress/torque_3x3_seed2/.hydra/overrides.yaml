@@ -1,0 +1,3 @@
+- controller=torque
+- seed=2
+- threads=1
