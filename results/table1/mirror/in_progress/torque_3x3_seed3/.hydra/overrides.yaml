@@ -1,0 +1,3 @@
+- controller=torque
+- seed=3
+- threads=1
