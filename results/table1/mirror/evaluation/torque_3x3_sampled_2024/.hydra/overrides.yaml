@@ -1,0 +1,5 @@
+- checkpoint=[results/table1/mirror/runs/torque_3x3_seed0,results/table1/mirror/runs/torque_3x3_seed1,results/table1/mirror/runs/torque_3x3_seed2]
+- policy=sampled
+- episodes=1000
+- eval_seed=2024
+- threads=1
