@@ -1,0 +1,3 @@
+- controller=torque
+- seed=4
+- threads=1

@@ -1,0 +1,3 @@
+- snake=5x3
+- seed=4
+- threads=1
