@@ -1,0 +1,3 @@
+- snake=1x3
+- seed=4
+- threads=1
