@@ -1,0 +1,4 @@
+- checkpoint=[results/turn_3x6/check_3x3/runs/mirror_3x3_seed0,results/turn_3x6/check_3x3/runs/mirror_3x3_seed1,results/turn_3x6/check_3x3/runs/mirror_3x3_seed2,results/turn_3x6/check_3x3/runs/mirror_3x3_seed3,results/turn_3x6/check_3x3/runs/mirror_3x3_seed4,results/table1/mirror/runs/torque_3x3_seed0,results/table1/mirror/runs/torque_3x3_seed1,results/table1/mirror/runs/torque_3x3_seed2,results/table1/mirror/runs/torque_3x3_seed3,results/table1/mirror/runs/torque_3x3_seed4,results/table1/mirror/runs/torque50_3x3_seed0,results/table1/mirror/runs/torque50_3x3_seed1,results/table1/mirror/runs/torque50_3x3_seed2,results/table1/mirror/runs/torque50_3x3_seed3,results/table1/mirror/runs/torque50_3x3_seed4,results/table1/runs/cpg_3x3_seed0,results/table1/runs/cpg_3x3_seed1,results/table1/runs/cpg_3x3_seed2,results/table1/runs/cpg_3x3_seed3,results/table1/runs/cpg_3x3_seed4]
+- episodes=1000
+- eval_seed=2024
+- threads=1

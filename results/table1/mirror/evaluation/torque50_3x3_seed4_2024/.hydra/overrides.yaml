@@ -1,0 +1,4 @@
+- checkpoint=[results/table1/mirror/runs/torque50_3x3_seed4]
+- episodes=1000
+- eval_seed=2024
+- threads=1

@@ -1,0 +1,4 @@
+- controller=torque
+- controller.torque_limit=50
+- seed=4
+- threads=1
