@@ -137,7 +137,8 @@ def compare(which: str, metrics_files: list[str | Path]) -> str:
                          f"{o_tr} | {o_si} |" + more(effort_cells(ours[key])))
     notes = "; ".join(f"{e} episodes, eval_seed={s}, {t:g} s limit" for e, s, t in sorted(episodes))
     effort_note = (" Effort (not in the paper): mean |Γ| over the played (substep, segment) pairs, the torques' "
-                   "absolute work per episode and the spikes per episode (evaluate.py's metrics)." if effort else "")
+                   "absolute work per episode, over the episodes not destroyed (a destroyed rod's is undefined), and the "
+                   "spikes per episode (evaluate.py's metrics)." if effort else "")
     return "\n".join(lines) + f"\n\nOurs: {notes}; ± is the std across training seeds where a row has several, " \
                               "else over episodes. The paper's ± is across its five seeds." + effort_note + "\n"
 

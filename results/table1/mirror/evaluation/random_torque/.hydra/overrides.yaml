@@ -1,0 +1,5 @@
+- policy=random
+- controller=torque
+- episodes=1000
+- eval_seed=2024
+- threads=1

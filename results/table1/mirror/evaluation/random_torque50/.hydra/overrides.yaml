@@ -1,0 +1,6 @@
+- policy=random
+- controller=torque
+- controller.torque_limit=50
+- episodes=1000
+- eval_seed=2024
+- threads=1
