@@ -1,0 +1,4 @@
+- checkpoint=[results/table2/mirror/runs/dts_1x3_seed0,results/table2/mirror/runs/dts_1x3_seed1,results/table2/mirror/runs/dts_1x3_seed2,results/table2/mirror/runs/dts_1x3_seed3,results/table2/mirror/runs/dts_1x3_seed4,results/turn_3x6/check_3x3/runs/mirror_3x3_seed0,results/turn_3x6/check_3x3/runs/mirror_3x3_seed1,results/turn_3x6/check_3x3/runs/mirror_3x3_seed2,results/turn_3x6/check_3x3/runs/mirror_3x3_seed3,results/turn_3x6/check_3x3/runs/mirror_3x3_seed4,results/table2/mirror/runs/dts_5x3_seed0,results/table2/mirror/runs/dts_5x3_seed1,results/table2/mirror/runs/dts_5x3_seed2,results/table2/mirror/runs/dts_5x3_seed3,results/table2/mirror/runs/dts_5x3_seed4,results/turn_3x6/confirm/runs/dts_3x6_seed0,results/turn_3x6/confirm/runs/dts_3x6_seed1,results/turn_3x6/confirm/runs/dts_3x6_seed2,results/turn_3x6/confirm/runs/dts_3x6_seed3,results/turn_3x6/confirm/runs/dts_3x6_seed4]
+- episodes=1000
+- eval_seed=2024
+- threads=1
