@@ -208,6 +208,34 @@ def test_training_logs_that_cannot_be_written_warn_once_and_do_not_stop_the_run(
     assert "tensorboard" not in logger.failed
 
 
+def test_a_run_folder_deleted_while_its_logs_are_written_is_not_made_again(tmp_path, monkeypatch):
+    """The race test_a_run_folder_that_vanishes_mid_run... can hit: the folder goes between the logger's check and
+    its writes, and TorchRL's CSV logger makes the folders on a metric's path again (os.makedirs). The logger still
+    ends the run in one sentence, and the run folder is not left behind, made again and empty."""
+    import shutil
+
+    from spikingsoft.errors import WriteError
+    from spikingsoft.training.logs import RunLogger
+
+    run = tmp_path / "run"
+    run.mkdir()
+    logger = RunLogger(run, first_iteration=0)
+    logger.log(1, {"success_rate": 0.5})
+    write = logger.csv.log_scalar
+
+    def deleted_then_written(name, value, step=None):
+        shutil.rmtree(run)  # a cleaner, in the middle of an iteration's rows
+        write("new_metric", value, step=step)  # a metric first logged now: its folders are made again
+        assert (run / "logs" / "csv" / "scalars").is_dir()
+
+    monkeypatch.setattr(logger.csv, "log_scalar", deleted_then_written)
+    with pytest.raises(WriteError) as e:
+        logger.log(2, {"success_rate": 0.6})
+    assert str(e.value) == f"could not write the logs in {run / 'logs'}: the run folder no longer exists."
+    logger.close()
+    assert not run.exists()
+
+
 def test_a_writers_own_bug_keeps_its_traceback_and_leaves_no_temp(tmp_path):
     def broken(tmp):
         raise TypeError("a bug in the writer")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import shutil
 import threading
 from pathlib import Path
@@ -64,10 +65,45 @@ class RunLogger:
         self.tb = TensorboardLogger("tensorboard", log_dir=str(self.dir))
         self.failed: set[str] = set()
         """The backends ("csv", "tensorboard") whose writes failed: they log no more."""
+        self._run_fd = _open_folder(self.dir.parent)
+        """An open descriptor of the run folder: while it is held, a folder deleted and made again at the same path
+        has another inode, so `_run_folder_gone` tells the two apart (None where folders cannot be opened)."""
+
+    def _run_folder_gone(self) -> bool:
+        """Whether the run folder was deleted since this logger opened it, made again at its path or not."""
+        run = self.dir.parent
+        if self._run_fd is None:
+            return not run.is_dir()
+        try:
+            held, now = os.fstat(self._run_fd), os.stat(run)
+        except OSError:
+            return True
+        return (now.st_dev, now.st_ino) != (held.st_dev, held.st_ino)  # nlink is not trusted: btrfs, FUSE
+
+    def _vanished(self) -> WriteError:
+        """The error that ends a run whose folder vanished, after removing what TorchRL's CSV logger makes again
+        when it writes into a vanished folder (os.makedirs on a metric's path, and the CSV of a metric first logged
+        then): the run folder is not left behind, made again, with nothing of the run in it. Only this logger's own
+        files (the same inode as a handle it holds) and empty folders are removed."""
+        run = self.dir.parent
+        if run.is_dir() and self._run_fd is not None:  # a new folder at the path, not the run's
+            for path, f in self.csv.experiment.files.items():
+                try:
+                    if os.path.samestat(os.stat(path), os.fstat(f.fileno())):
+                        f.close()
+                        os.remove(path)
+                except (OSError, ValueError):  # not there, or closed
+                    pass
+            for folder, _, _ in sorted(os.walk(run), key=lambda w: -len(Path(w[0]).parts)):
+                try:
+                    os.rmdir(folder)
+                except OSError:
+                    pass
+        return WriteError(f"could not write the logs in {self.dir}: the run folder no longer exists.")
 
     def log(self, iteration: int, metrics: dict) -> None:
-        if not self.dir.parent.is_dir():  # the loggers would make it again, and the checkpoints would follow them
-            raise WriteError(f"could not write the logs in {self.dir}: the run folder no longer exists.")
+        if self._run_folder_gone():  # the loggers would make it again, and the checkpoints would follow them
+            raise self._vanished()
         for name, backend in (("csv", self.csv), ("tensorboard", self.tb)):
             if name in self.failed:
                 continue
@@ -77,6 +113,8 @@ class RunLogger:
                         backend.log_scalar(k, float(v), step=iteration)
             except OSError as e:
                 self._failed(name, e)
+        if self._run_folder_gone():  # deleted while these rows were written (the CSV logger may have made it again)
+            raise self._vanished()
 
     def _failed(self, name: str, e: OSError) -> None:
         self.failed.add(name)
@@ -91,6 +129,17 @@ class RunLogger:
             except OSError as e:
                 if name not in self.failed:
                     self._failed(name, e)
+        if self._run_fd is not None:
+            os.close(self._run_fd)
+            self._run_fd = None
+
+
+def _open_folder(folder: Path) -> int | None:
+    """A read-only descriptor of `folder`, or None where the platform cannot open folders (Windows)."""
+    try:
+        return os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return None
 
 
 def truncate(csv_dir: Path, last_iteration: int) -> None:
