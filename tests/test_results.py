@@ -32,10 +32,15 @@ RUNS = sorted(p.parent for p in ROOT.glob("results/table*/**/runs/*/checkpoint.p
 
 
 def committed_episodes(run: Path) -> tuple[dict, list[dict]]:
-    """The run's metrics.json entry and the rows of its episodes CSV in the table's evaluation/ folder."""
+    """The run's metrics.json entry and the rows of the evaluation it came from: the run's own evaluation
+    (evaluation/<run>_2024/, where results/queue.sh evaluated it alone) where there is one, else the table's joint
+    evaluation/ folder. The two can differ by a few episodes (another batch rounds the policy differently), and a
+    joint evaluation made later writes its CSVs beside the runs' own folders."""
     entry = json.loads((run / "metrics.json").read_text())
-    table = run.parent.parent
-    rows = list(csv.DictReader((table / "evaluation" / f"episodes_{entry['label']}.csv").open()))
+    evaluation = run.parent.parent / "evaluation"
+    name = f"episodes_{entry['label']}.csv"
+    alone = evaluation / f"{run.name}_{EVAL_SEED}" / name
+    rows = list(csv.DictReader((alone if alone.is_file() else evaluation / name).open()))
     return entry, rows
 
 
