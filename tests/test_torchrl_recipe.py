@@ -209,15 +209,19 @@ def test_a_run_of_the_earlier_recipe_resumes(tmp_path):
     assert ckpt_io.load(tmp_path)["frames"] == 32
 
 
-def test_ppo_gpu_is_the_default_recipe_at_4096_snakes_and_its_logic_runs_on_cpu(tmp_path):
+def test_ppo_gpu_is_the_default_recipe_at_4096_snakes_with_a_kl_adaptive_lr_and_runs_on_cpu(tmp_path):
     from spikingsoft.gym_env import compose_config
 
     cfg = compose_config("dts", "3x3", ["ppo=gpu"])
     default = compose_config("dts", "3x3")
     assert (cfg["device"], cfg["num_envs"], cfg["ppo"]["steps_per_env"], cfg["ppo"]["minibatch_size"]) == \
         ("cuda", 4096, 32, 4096)
-    same = {k: v for k, v in cfg["ppo"].items() if k not in ("steps_per_env", "minibatch_size")}
-    assert same == {k: v for k, v in default["ppo"].items() if k not in ("steps_per_env", "minibatch_size")}
+    # the KL-adaptive learning rate measured in results/turn_3x6/gpu_on_cpu/, in place of the linear schedule
+    assert (cfg["ppo"]["lr_schedule"], cfg["ppo"]["lr"], cfg["ppo"]["lr_min"], cfg["ppo"]["desired_kl"]) == \
+        ("kl", 1e-3, 1e-5, 0.01)
+    own = ("steps_per_env", "minibatch_size", "lr_schedule", "lr", "lr_min")
+    same = {k: v for k, v in cfg["ppo"].items() if k not in own}
+    assert same == {k: v for k, v in default["ppo"].items() if k not in own}
     # the same config on the CPU, scaled down: one update of 4 snakes x 32 steps in 2 minibatches
     small = {**cfg, "device": "cpu", "num_envs": 4, "env": {**cfg["env"], "compile": False, "control_hz": 20.0},
              "ppo": {**cfg["ppo"], "total_frames": 128, "minibatch_size": 64, "compile": False, "time_limit": 0.4}}

@@ -1,0 +1,4 @@
+- checkpoint=[results/turn_3x6/gpu_on_cpu/runs/gpu_kl_3x3_seed2]
+- episodes=1000
+- eval_seed=7
+- threads=1

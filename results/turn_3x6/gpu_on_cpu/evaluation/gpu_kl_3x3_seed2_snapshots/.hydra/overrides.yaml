@@ -1,0 +1,4 @@
+- checkpoint=[results/turn_3x6/gpu_on_cpu/runs/gpu_kl_3x3_seed2/snapshots/checkpoint_1048576.pt,results/turn_3x6/gpu_on_cpu/runs/gpu_kl_3x3_seed2/snapshots/checkpoint_3014656.pt,results/turn_3x6/gpu_on_cpu/runs/gpu_kl_3x3_seed2/snapshots/checkpoint_5111808.pt,results/turn_3x6/gpu_on_cpu/runs/gpu_kl_3x3_seed2/snapshots/checkpoint_7077888.pt]
+- episodes=1000
+- eval_seed=7
+- threads=1

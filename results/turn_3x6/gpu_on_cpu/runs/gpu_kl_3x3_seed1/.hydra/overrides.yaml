@@ -1,0 +1,7 @@
+- ppo=gpu
+- device=cpu
+- ppo.lr_schedule=kl
+- ppo.lr=1e-3
+- ppo.lr_min=1e-5
+- seed=1
+- threads=1
