@@ -149,7 +149,9 @@ METHOD_SNAKE = "3x3"
 """Fig. 4 left compares controllers on the paper's standard snake (segments x nodes)."""
 SIZE_CONTROLLER = "dts"
 """Fig. 4 right compares snake sizes under the SpikingSoft (DTS) controller."""
-METHOD_ORDER = ("dts", "torque", "torque50", "cpg")  # the order of Table I's rows in results/tables_joint.py: one colour per row in both figures
+METHOD_ORDER = ("dts", "torque", "torque50", "cpg")
+"""Fig. 4 left's controllers in the order of Table I's rows (results/tables_joint.py), so a row has one colour in both
+of Table I's figures."""
 GRID_POINTS = 200
 GROUPINGS = {"method": ("method", "snake", METHOD_SNAKE, "by controller (snake 3x3)"),
              "size": ("snake", "controller", SIZE_CONTROLLER, "by snake size, segments x nodes (dts controller)")}

@@ -94,7 +94,7 @@ class RunLogger:
                         os.remove(path)
                 except (OSError, ValueError):  # not there, or closed
                     pass
-            for folder, _, _ in sorted(os.walk(run), key=lambda w: -len(Path(w[0]).parts)):
+            for folder, _, _ in os.walk(run, topdown=False):  # deepest first, the run folder last
                 try:
                     os.rmdir(folder)
                 except OSError:
