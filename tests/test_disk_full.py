@@ -276,7 +276,10 @@ def test_a_run_folder_that_vanishes_mid_run_ends_in_one_sentence(tmp_path):
     deadline = time.time() + 300
     while time.time() < deadline and not (run_dir / "checkpoint.pt").exists():
         time.sleep(0.2)
-    shutil.rmtree(run_dir)  # a cleaner, a full scratch purge, a mistaken rm -r
+    # a cleaner, a full scratch purge, a mistaken rm -r: the folder leaves its path at once (an rm -r of a folder
+    # that is being written can itself fail on "Directory not empty", so the test moves it away, then deletes it)
+    os.rename(run_dir, tmp_path / "gone")
+    shutil.rmtree(tmp_path / "gone", ignore_errors=True)
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 1 and "Traceback" not in err, err[-2000:]
     assert err.strip().splitlines()[-1] == (
