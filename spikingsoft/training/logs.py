@@ -75,10 +75,9 @@ class RunLogger:
         if self._run_fd is None:
             return not run.is_dir()
         try:
-            held, now = os.fstat(self._run_fd), os.stat(run)
+            return not os.path.samestat(os.fstat(self._run_fd), os.stat(run))  # nlink is not trusted: btrfs, FUSE
         except OSError:
             return True
-        return (now.st_dev, now.st_ino) != (held.st_dev, held.st_ino)  # nlink is not trusted: btrfs, FUSE
 
     def _vanished(self) -> WriteError:
         """The error that ends a run whose folder vanished, after removing what TorchRL's CSV logger makes again
