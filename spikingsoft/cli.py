@@ -105,12 +105,28 @@ def check_output_dir(argv: list[str]) -> str | None:
     return None
 
 
-def guard_argv() -> None:
-    """Exit with a one-sentence error if the command line names an unknown group option or an unwritable folder."""
+def check_run_dir_free(argv: list[str]) -> str | None:
+    """A literal hydra.run.dir that a training is writing into (training.lock), as the one-sentence refusal: Hydra
+    would write its .hydra/ files and log there before our code could refuse."""
+    from .training.lock import holder, refusal
+
+    for a in argv:
+        if a.startswith("hydra.run.dir=") and "${" not in a:
+            folder = a.split("=", 1)[1]
+            owner = holder(folder)
+            if owner:
+                return refusal(folder, owner)
+    return None
+
+
+def guard_argv(training: bool = False) -> None:
+    """Exit with a one-sentence error if the command line names an unknown group option or an unwritable folder (and,
+    for `training`, a run folder another training holds)."""
     if any(a in ("--help", "-h", "--cfg", "-c", "--info", "--hydra-help") for a in sys.argv[1:]):
         return
     argv = sys.argv[1:]
-    msg = check_group_overrides(argv) or check_launcher(argv) or check_output_dir(argv)
+    msg = check_group_overrides(argv) or check_launcher(argv) or check_output_dir(argv) or (
+        check_run_dir_free(argv) if training else None)
     if msg:
         sys.exit(f"error: {msg}")
 
@@ -132,5 +148,5 @@ def hydra_entry(config_name: str, run) -> None:
         except USER_ERRORS as e:
             sys.exit(f"error: {e}")
 
-    guard_argv()
+    guard_argv(training=config_name == "config")
     main()

@@ -13,5 +13,11 @@ class WriteError(OSError):
         return self.args[0] if self.args else ""
 
 
-USER_ERRORS = (ConfigError, WriteError)
+class TrainingDiverged(RuntimeError):
+    """A training whose update turned non-finite (a NaN or infinite loss, gradient, parameter or rollout value):
+    it stopped without writing the non-finite state; the message is one sentence naming the iteration, what became
+    non-finite, the last checkpoint left as it was and how to continue."""
+
+
+USER_ERRORS = (ConfigError, WriteError, TrainingDiverged)
 """What an entry point reports as its one sentence (`error: ...`) instead of a traceback."""

@@ -28,6 +28,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from .labels import run_label  # noqa: F401  (evaluate_cmd's name for it)
 from .paper import EFFORT_HEADER, EFFORT_KEYS, EFFORT_RULE, effort_cells, has_effort, md_cells
 from .task import TargetReaching
 
@@ -60,12 +61,6 @@ class Episodes:
     def metrics(self) -> dict:
         return episode_metrics(self.success, self.game_time, self.total_reward, self.silence, self.destroyed,
                                self.torque_mean, self.work, self.spikes)
-
-
-def run_label(controller: str, snake: str, seed, policy: str = "trained") -> str:
-    """The name of one evaluated policy in evaluate.py's outputs (metrics.json, episodes_<label>.csv) and in
-    success-against-frames CSVs: e.g. dts_3x3_seed0, dts_3x3_seed0_sampled."""
-    return f"{controller}_{snake}_seed{seed}" + ("_sampled" if policy == "sampled" else "")
 
 
 def episode_metrics(success, game_time, total_reward, silence, destroyed, torque_mean=None, work=None,
@@ -227,7 +222,11 @@ def actor_policy(actor, sample: bool = False) -> Policy:
 def checkpoint_policy(task: TargetReaching, ck: dict, sample: bool = False) -> Policy:
     """The policy of a loaded checkpoint for `task`: a train.py actor or an exported Stable-Baselines3 policy
     (`policy_format` "sb3", see `spikingsoft.sb3.policy`); its deterministic action (the Gaussian's mean or the
-    TanhNormal's mode, SB3's clipped mean), or with `sample` draws from its action distribution (torch's global generator)."""
+    TanhNormal's mode, SB3's clipped mean), or with `sample` draws from its action distribution (torch's global generator).
+    A checkpoint whose policy holds NaN or infinite values is refused in one sentence (`checkpoint.check_finite`)."""
+    from .training.checkpoint import check_finite
+
+    check_finite(ck)
     if ck.get("policy_format", "torchrl") == "sb3":
         from .sb3 import policy as sb3_policy
 

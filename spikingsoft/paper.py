@@ -22,6 +22,7 @@ from pathlib import Path
 
 from .errors import WriteError
 from .files import make_folder, write_text
+from .labels import run_label
 
 # (success %, ±), (game time s, ±), (total reward, ±), (silence %, ±); ± across the paper's five training seeds
 TABLE1 = {
@@ -146,8 +147,6 @@ def compare(which: str, metrics_files: list[str | Path]) -> str:
 def curve(metrics_files: list[str | Path]) -> tuple[str, str]:
     """(markdown, csv): every evaluated checkpoint's success and game time by run (controller_snake_seedS) and
     frames, from evaluate.py's per-checkpoint entries (`runs`, which hold the checkpoint's frames)."""
-    from .evaluation import run_label  # torch: only for this command
-
     rows = []
     for f in metrics_files:
         runs = json.loads(Path(f).read_text()).get("runs")

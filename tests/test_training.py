@@ -326,11 +326,11 @@ def test_resume_with_another_snake_is_refused_in_one_sentence(tmp_path):
     assert r.returncode != 0
     assert "Traceback" not in r.stderr
     assert "was trained with controller=dts snake=3x3, but this run asks for snake=5x3" in r.stderr
-    r = run_train([f"resume={tmp_path}", "num_envs=8", "ppo.lr=0.01", "controller.c_q=2", "snake.length=3"],
+    r = run_train([f"resume={tmp_path}", "num_envs=8", "controller.c_q=2", "snake.length=3"],
                   timeout=120)
     assert r.returncode != 0 and "Traceback" not in r.stderr
-    assert ("so controller.c_q=2, num_envs=8, ppo.lr=0.01, snake.length=3 would be ignored; a resume accepts only "
-            "resume, ppo.total_frames, threads") in r.stderr
+    assert ("so controller.c_q=2, num_envs=8, snake.length=3 would be ignored; a resume accepts only "
+            "resume, ppo.total_frames, ppo.lr, threads") in r.stderr
 
 
 def test_joblib_multirun_two_jobs(tmp_path):

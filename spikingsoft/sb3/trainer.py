@@ -14,10 +14,17 @@ silence_rate, step_reward: the paper's unscaled rewards; fps, collect_s, update_
 loss_critic, kl_approx, clip_fraction, std from SB3's update), `snapshots/`, `training_curves.png`; and SB3's own
 `sb3_model.zip` + `vecnormalize.pkl`, from which a resume continues. All three files are rewritten atomically,
 the exported checkpoint last, every `checkpoint_every` iterations and at the end.
+
+SB3's two files are pickles (SB3 and VecNormalize unpickle them to load), so a resume opens them only when they are
+the run's own: the checkpoint, itself loaded as data, records their SHA-256 digests when it is written
+(`sidecars`), and `resume=` refuses files whose digests differ, or a checkpoint that records none. A diverging
+update (non-finite policy parameters or normaliser statistics after SB3's update) ends the run before the
+checkpoint is written (`training.diverge`).
 """
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import time
 from dataclasses import dataclass
@@ -146,6 +153,7 @@ class SB3Trainer:
             if not (model_zip.is_file() and norm_pkl.is_file()):
                 raise ConfigError(f"{str(self.run_dir)!r} has no {MODEL} and {NORM} to resume this ppo=sb3 run from; "
                                   "start a new run.")
+            check_sidecars(self.run_dir, resume)
             self.env = VecNormalize.load(str(norm_pkl), monitor)
             self.model = LeanPPO.load(str(model_zip), env=self.env, device="cpu",
                                   custom_objects={"learning_rate": lr, "lr_schedule": lr})
@@ -175,14 +183,33 @@ class SB3Trainer:
         """SB3's model and normaliser, then the exported checkpoint (atomically, in that order)."""
         from .policy import export_checkpoint
 
+        self._check_finite()
         if path is None:
             write_atomic(self.run_dir / MODEL, self.model.save)
             write_atomic(self.run_dir / NORM, self.env.save)
         extra = {"iteration": self.iteration, "trainer": TRAINER,
+                 # what a resume checks SB3's pickles against (a snapshot is not resumed from them)
+                 **({"sidecars": {name: sha256(self.run_dir / name) for name in (MODEL, NORM)}} if path is None else {}),
                  "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(),
                          "task": self.task.generator.get_state()}}
         return export_checkpoint(self.model, self.env, self.cfg, path or self.run_dir / ckpt_io.FILENAME,
                                  self.frames, extra=extra)
+
+    def _check_finite(self) -> None:
+        """TrainingDiverged when SB3's policy parameters, its Adam moments or VecNormalize's statistics are not
+        finite: a diverged state is never written."""
+        from ..training.diverge import diverged, nonfinite_names
+
+        named = {f"parameter {k}": v for k, v in self.model.policy.state_dict().items() if v.is_floating_point()}
+        for group in self.model.policy.optimizer.state.values():
+            named.update({f"Adam's {k}": v for k, v in group.items() if torch.is_tensor(v) and v.is_floating_point()})
+        if self.env.norm_obs:
+            named.update({"the observation normaliser": torch.as_tensor(self.env.obs_rms.var),
+                          "the observation mean": torch.as_tensor(self.env.obs_rms.mean)})
+        bad = nonfinite_names(named)
+        if bad:
+            shown = ", ".join(bad[:3]) + (f" and {len(bad) - 3} more" if len(bad) > 3 else "")
+            raise diverged(self.run_dir, self.iteration, self.frames, f"SB3's update ({shown})", self.ppo.lr)
 
     # --- training ----------------------------------------------------------------------------------------------
     def train(self, progress: bool = True, on_iteration=None, stop_at: int | None = None) -> dict:
@@ -306,3 +333,27 @@ class SB3Trainer:
             bar.close()
             logger.close()
         return cb.last
+
+
+def sha256(path: Path) -> str:
+    """The SHA-256 digest of a file, hex."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def check_sidecars(run_dir: Path, ck: dict) -> None:
+    """Refuse, in one sentence, SB3 files beside a checkpoint that are not the ones it was written with (their
+    SHA-256 digests differ from those it records), before anything unpickles them."""
+    recorded = ck.get("sidecars")
+    if not isinstance(recorded, dict):
+        raise ConfigError(f"{str(run_dir / ckpt_io.FILENAME)!r} records no digests of {MODEL} and {NORM} (it was "
+                          "written before they were recorded), so those pickles are not opened; evaluate.py still "
+                          "plays the checkpoint, and a new run continues the training.")
+    for name in (MODEL, NORM):
+        if recorded.get(name) != sha256(run_dir / name):
+            raise ConfigError(f"{str(run_dir / name)!r} is not the file this run's checkpoint was written with (its "
+                              "SHA-256 differs), and unpickling it could run code, so the resume was refused; "
+                              "restore the run's own file or start a new run.")

@@ -35,6 +35,7 @@ from ..errors import ConfigError
 from ..files import make_folder
 from ..settings import from_dict, share, whole_number
 from . import checkpoint as ckpt_io
+from .diverge import UpdateGuard, diverged, nonfinite_names
 from .networks import DISTRIBUTIONS, INITS, OBS_NORMS, make_actor_critic, mirror_signs
 from .flat_params import flatten_parameters
 from .reward_norm import ReturnNorm
@@ -247,6 +248,8 @@ class Trainer:
         step = CompiledStep if self.ppo.compile else EagerStep
         self.sgd_step = step(self.minibatch_loss, self.flat, self.optim, self.ppo.max_grad_norm, self.loss_keys)
         """One gradient step on a minibatch given as tensors in `loss_keys` order -> the logged loss outputs."""
+        self.guard = UpdateGuard(self.flat, self.optim)
+        """The parameter and Adam state from before each update, put back when the update turns non-finite."""
         self.iteration, self.frames = 0, 0
         if resume is not None:
             self._restore(resume)
@@ -299,19 +302,31 @@ class Trainer:
         return buf.tell() + moments
 
     def save(self) -> Path:
-        return ckpt_io.save_atomic(self.state(), self.run_dir / ckpt_io.FILENAME)
+        return ckpt_io.save_atomic(self._finite_state(), self.run_dir / ckpt_io.FILENAME)
+
+    def _finite_state(self) -> dict:
+        """`state()`, refused (TrainingDiverged) when the parameters or normaliser statistics are not finite: a
+        diverged state never overwrites a checkpoint."""
+        bad = nonfinite_names({"parameters": self.flat.detach(),
+                               **{f"normaliser {k}": v for k, v in self.norm.state_dict().items()
+                                  if torch.is_tensor(v) and v.is_floating_point()}})
+        if bad:
+            raise diverged(self.run_dir, self.iteration, self.frames, f"the {', '.join(bad)}", self.ppo.lr)
+        return self.state()
 
     def _snapshot(self, frames_before: int) -> None:
         """Keep snapshots/checkpoint_<frames>.pt for each ppo.snapshots mark this iteration passed."""
         for mark in self.ppo.snapshots:
             if frames_before < mark <= self.frames:
                 folder = make_folder(self.run_dir / "snapshots")
-                ckpt_io.save_atomic(self.state(), folder / f"checkpoint_{self.frames}.pt")
+                ckpt_io.save_atomic(self._finite_state(), folder / f"checkpoint_{self.frames}.pt")
 
     def _restore(self, ck: dict) -> None:
         self.actor.load_state_dict(ck["actor"])
         self.critic.load_state_dict(ck["critic"])
         self.optim.load_state_dict(flat_adam_state(ck["optimizer"]))
+        if float(ck["config"]["ppo"].get("lr", self.ppo.lr)) != self.ppo.lr:  # resume=RUN ppo.lr=...: from now on
+            self._set_lr(self.ppo.lr)
         if self.reward_norm is not None:
             self.reward_norm.load_state_dict(ck["reward_norm"])
             self.reward_norm.returns.zero_()  # the snakes restart fresh episodes
@@ -401,6 +416,9 @@ class Trainer:
             "silence_rate": nxt["silence"].mean().item(),
         }
         train = data.exclude("episode_reward", ("next", "episode_reward"))
+        bad = nonfinite_names({"rewards": nxt["reward"], "observations": data["observation"]})
+        if bad:  # before the normalisers learn from them
+            self._diverged(data, f"the rollout's {' and '.join(bad)}")
         if self.reward_norm is not None:  # data is (num_envs, steps_per_env): time along dim 1
             scaled = self.reward_norm(nxt["reward"].squeeze(-1), done,
                                       per_step=self.ppo.reward_norm_update == "step").unsqueeze(-1)
@@ -417,6 +435,7 @@ class Trainer:
             frames = self.frames + data.numel()
             self._set_lr(max(self.ppo.lr_min, self.ppo.lr * (1.0 - frames / self.ppo.total_frames)))
         logged: list[torch.Tensor] = []
+        self.guard.snapshot()
         n_mb = flat.numel() // mb_size
         per_call = 1 if self.ppo.lr_schedule == "kl" else STEPS_PER_CALL  # kl: the lr adapts after every step
         for _ in range(self.ppo.epochs):  # each epoch: every frame once, in a new random order (the last
@@ -429,14 +448,23 @@ class Trainer:
                 logged.append(parts)
                 if self.ppo.lr_schedule == "kl":
                     self._adapt_lr(parts[-1, -1].item())
+        losses = torch.cat(logged)
+        what = self.guard.check(losses, self.logged_keys)
+        if what is not None:  # the parameters and Adam's state are back as they were before this update
+            self._diverged(data, what)
         if self.ppo.obs_norm_update == "rollout":
             self.norm.update(data["observation"])
-        means = torch.cat(logged).mean(0).tolist()
+        means = losses.mean(0).tolist()
         stats.update(zip(self.logged_keys, means))
         if self.ppo.distribution == "gaussian":
             stats["std"] = self.actor.module[0].module[-1].state_independent_scale.exp().mean().item()
         stats["lr"] = self.optim.param_groups[0]["lr"]
         return stats
+
+    def _diverged(self, data: TensorDict, what: str) -> None:
+        """End the run: `what` became non-finite in the iteration collected as `data` (not counted, not saved)."""
+        raise diverged(self.run_dir, self.iteration + 1, self.frames + data.numel(), what,
+                       self.optim.param_groups[0]["lr"] if self.ppo.lr_schedule == "kl" else self.ppo.lr)
 
     def _adapt_lr(self, kl: float) -> None:
         """rsl_rl's adaptive learning rate from the approximate KL of the last minibatch (PPOConfig.lr_schedule)."""

@@ -14,10 +14,12 @@ from ..errors import ConfigError, WriteError
 from ..files import remove_stale_temps, warn_if_short
 from ..settings import whole_number
 from . import checkpoint as ckpt_io
+from .lock import RunLock
 
 
-RESUME_MAY_SET = ("resume", "ppo.total_frames", "threads", "stop_at")
-"""Command-line keys a resume accepts: everything else comes from the checkpoint's config."""
+RESUME_MAY_SET = ("resume", "ppo.total_frames", "ppo.lr", "threads", "stop_at")
+"""Command-line keys a resume accepts: everything else comes from the checkpoint's config (ppo.lr: to continue a
+run that diverged with a smaller learning rate, from the resume on)."""
 
 
 TRAINERS = ("torchrl", "sb3")
@@ -74,12 +76,20 @@ def last_intact(run_dir: Path) -> str:
 
 
 def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
-    """Train as configured (or continue `resume`); returns the run folder."""
+    """Train as configured (or continue `resume`); returns the run folder. The run folder is locked for as long as
+    this trains (`lock.RunLock`): a second writer is refused before it reads or writes anything there."""
     c = to_dict(cfg)
     resume = c.pop("resume", None)
     stop_at = c.pop("stop_at", None)
     if stop_at is not None:
         stop_at = whole_number(stop_at, "stop_at", 1)
+    run_dir = ckpt_io.resolve(resume).parent if resume else Path(output_dir)
+    with RunLock(run_dir):
+        return _train(c, run_dir, resume, stop_at, progress)
+
+
+def _train(c: dict, run_dir: Path, resume, stop_at: int | None, progress: bool) -> Path:
+    """Build the trainer (new, or continuing the checkpoint `resume` with its own config) and train into run_dir."""
     if resume:
         ck = ckpt_io.load(resume)
         over = explicit_overrides()
@@ -91,16 +101,21 @@ def main(cfg: DictConfig, output_dir: Path, progress: bool = True) -> Path:
                 f"would be ignored; a resume accepts only {', '.join(RESUME_MAY_SET)} (start a new run to change more)."
             )
         run_cfg = ck["config"]
-        if "ppo.total_frames" in over:  # the one setting a resume may change: train for longer
-            run_cfg["ppo"]["total_frames"] = c["ppo"]["total_frames"]
-        run_dir = Path(ck["path"]).parent
+        for key in ("total_frames", "lr"):  # what a resume may change: train for longer, or more gently
+            if f"ppo.{key}" in over:
+                run_cfg["ppo"][key] = c["ppo"][key]
         remove_stale_temps(run_dir)
         # threads: this command's if given, else the run's own (not the default recipe's: ppo=sb3 sets 1)
         set_threads(run_cfg | ({"threads": c["threads"]} if "threads" in over else {}))
         trainer = make_trainer(run_cfg, run_dir, resume=ck)
+        total = trainer.ppo.total_frames
+        if trainer.frames >= min(total, stop_at or total):
+            limit = f"stop_at={stop_at}" if stop_at is not None and stop_at < total else f"ppo.total_frames={total}"
+            print(f"nothing is left to train: {run_dir} has trained {trainer.frames} frames, as many as {limit} asks "
+                  f"(to train it longer: python train.py resume={run_dir} ppo.total_frames=N, N > {trainer.frames})")
+            return run_dir
         print(f"resuming {run_dir} at iteration {trainer.iteration} ({trainer.frames} frames)")
     else:
-        run_dir = Path(output_dir)
         set_threads(c)
         trainer = make_trainer(c, run_dir)
     from .logs import plot_curves
