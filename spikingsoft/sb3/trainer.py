@@ -302,6 +302,7 @@ class SB3Trainer:
                 before = trainer.frames
                 trainer.frames = int(self.model.num_timesteps)
                 trainer.iteration += 1
+                trainer._check_finite()  # after every update: a diverged run ends here, nothing written
                 m["frames"] = trainer.frames
                 m["fps"] = (trainer.frames - before) / max(m["collect_s"] + m["update_s"], 1e-9)
                 logger.log(trainer.iteration, m)
