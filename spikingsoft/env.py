@@ -17,6 +17,11 @@ Keys (all batch first, (num_envs, ...)):
 | `done`, `terminated`, `truncated` | (B, 1) bool | terminated: touched or destroyed; truncated: time limit |
 
 Partial resets go through the `"_reset"` mask: only the finished snakes restart, the others continue untouched.
+
+`SnakeEnv(task, from_pixels=True)` adds `pixels` (B, H, W, 3) uint8 (`pixels_size` square, default 256): each
+snake's picture after the reset or step, drawn by `spikingsoft.render.LivePainter` (the training disk from above,
+target, head path since the reset, body, sim time, torque bars), for TorchRL's `VideoRecorder` transform and
+loggers. Without it (the default, and training's) nothing is drawn or kept.
 """
 
 from __future__ import annotations
@@ -26,14 +31,24 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from .errors import ConfigError
 from .task import TargetReaching
 
-class SnakeEnv(EnvBase):
-    """A batched TorchRL env over a `TargetReaching` task."""
 
-    def __init__(self, task: TargetReaching):
+class SnakeEnv(EnvBase):
+    """A batched TorchRL env over a `TargetReaching` task; `from_pixels`: a `pixels` key too (module docstring)."""
+
+    def __init__(self, task: TargetReaching, from_pixels: bool = False, pixels_size: int = 256):
         super().__init__(device=task.device, batch_size=torch.Size([task.num_envs]))
         self.task = task
+        self.painter = None
+        if from_pixels:
+            if not (isinstance(pixels_size, int) and not isinstance(pixels_size, bool) and 16 <= pixels_size <= 4096):
+                raise ConfigError(f"pixels_size={pixels_size!r} is not valid: it must be a whole number of pixels "
+                                  "from 16 to 4096.")
+            from .render import LivePainter
+
+            self.painter = LivePainter(task, pixels_size)
         B, dtype = task.num_envs, task.dtype
         lo, hi = task.controller.action_bounds
         self.action_spec = Bounded(low=lo, high=hi, shape=(B, task.action_dim), dtype=dtype, device=self.device)
@@ -45,15 +60,22 @@ class SnakeEnv(EnvBase):
                 leaves[key] = Categorical(2, shape, dtype=torch.bool, device=self.device)
             else:
                 leaves[key] = Unbounded(shape, dtype=dtype, device=self.device)
+        if self.painter is not None:
+            leaves["pixels"] = Bounded(low=0, high=255, shape=(B, *self.painter.shape), dtype=torch.uint8,
+                                       device=self.device)
         self.observation_spec = Composite(leaves, shape=(B,))
         self.reward_spec = Unbounded((B, 1), dtype=dtype, device=self.device)
         flag = lambda: Categorical(2, (B, 1), dtype=torch.bool, device=self.device)
         self.full_done_spec = Composite(done=flag(), terminated=flag(), truncated=flag(), shape=(B,))
 
-    def _pack(self, obs: torch.Tensor, readouts: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    def _pack(self, obs: torch.Tensor, readouts: dict[str, torch.Tensor], reset=False) -> dict[str, torch.Tensor]:
+        """The observation keys; `reset`: the (B,) mask of snakes just restarted (None: all), False after a step."""
         out = {"observation": obs}
         for key, value in readouts.items():
             out[key] = value[:, None] if value.ndim == 1 else value
+        if self.painter is not None:
+            self.painter.update(reset if reset is None or reset is False else reset.cpu().numpy())
+            out["pixels"] = torch.from_numpy(self.painter.frames()).to(self.device)
         return out
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -63,7 +85,7 @@ class SnakeEnv(EnvBase):
         obs = self.task.reset(mask)
         B = self.task.num_envs
         false = torch.zeros(B, 1, dtype=torch.bool, device=self.device)
-        out = self._pack(obs, self.task.readouts())
+        out = self._pack(obs, self.task.readouts(), mask)
         out.update(done=false, terminated=false.clone(), truncated=false.clone())
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
 

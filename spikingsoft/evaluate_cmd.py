@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import time
 from pathlib import Path
 
@@ -51,6 +52,8 @@ def find_checkpoints(spec) -> list[Path]:
 
 RECORDING_BYTES = 1_300_000
 """About the size of one recorded 50 s episode's .rrd (measured: 1.2-1.4 MB at the default trace rates)."""
+VIDEO_BYTES = 700_000
+"""About the size of one 50 s episode's MP4 at 480 px, 25 frames/s (measured: 240-320 kB for 18-27 s episodes)."""
 
 
 def check_writable(folder: Path) -> None:
@@ -58,6 +61,37 @@ def check_writable(folder: Path) -> None:
     if reason:
         raise ConfigError(f"the output folder {str(folder)!r} cannot be written ({reason}); choose another "
                           "with hydra.run.dir=...")
+
+
+TARGETS_EXAMPLE = "targets=[[9,-4],[12.5,5]]"
+
+
+def named_targets(value) -> list[tuple[float, float]] | None:
+    """The `targets=` option: a non-empty list of [x, y] ground points (m, lab frame) as (x, y) floats, or None when
+    it is not given; ConfigError (one sentence) when it is malformed."""
+    if value is None:
+        return None
+    shown = str(value).replace(" ", "")
+
+    def number(v) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+    why = None
+    if not isinstance(value, (list, tuple)) or not value:
+        why = "it is not a list of targets"
+    else:
+        bad = [p for p in value if not (isinstance(p, (list, tuple)) and len(p) == 2 and all(map(number, p)))]
+        if bad:
+            why = f"{str(bad[0]).replace(' ', '')} is not an [x,y] pair of finite numbers"
+    if why:
+        raise ConfigError(f"targets={shown} is not valid: {why}; give a list of [x,y] pairs in metres, e.g. "
+                          f"{TARGETS_EXAMPLE}.")
+    return [(float(x), float(y)) for x, y in value]
+
+
+def outside_disk(targets: list[tuple[float, float]], center, radius: float) -> list[tuple[float, float]]:
+    """The targets (x, y) that lie outside the disk of `radius` around `center` that training draws targets from."""
+    return [t for t in targets if math.hypot(t[0] - center[0], t[1] - center[1]) > radius]
 
 
 def validate(c: dict) -> None:
@@ -72,6 +106,17 @@ def validate(c: dict) -> None:
         raise ConfigError(f"policy={c.get('policy')!r} is not valid; accepted: trained, sampled, random.")
     whole_number(c.get("record_every", 10), "record_every", 1)
     whole_number(c.get("record_signals_every", 10), "record_signals_every", 1)
+    video = c.get("video", 0)
+    if not (isinstance(video, int) and not isinstance(video, bool) and 0 <= video <= episodes):
+        raise ConfigError(f"video={video!r} is not valid: it must be a whole number between 0 and "
+                          f"episodes={episodes} (the first N episodes of each run are filmed).")
+    fps, size = c.get("video_fps", 25), c.get("video_size", 480)
+    if not (isinstance(fps, int) and not isinstance(fps, bool) and 1 <= fps <= 100):
+        raise ConfigError(f"video_fps={fps!r} is not valid: it must be a whole number of frames per second from 1 "
+                          "to 100.")
+    if not (isinstance(size, int) and not isinstance(size, bool) and 64 <= size <= 1920 and size % 2 == 0):
+        raise ConfigError(f"video_size={size!r} is not valid: it must be an even whole number of pixels from 64 to "
+                          "1920.")
 
 
 FIXED_BY_CHECKPOINT = ("controller", "snake", "ppo", "num_envs", "dtype", "seed")
@@ -106,19 +151,38 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
         if sample:
             torch.manual_seed(c["eval_seed"] + 1)  # the draws, reproducible
         policy = checkpoint_policy(task, ck, sample)
-    targets = evaluation_targets(episodes, c["eval_seed"], task.cfg.target_center, task.cfg.target_radius)
-    recorder = Recorder(out_dir, label) if c["record"] else None
+    named = c.get("targets")
+    if named is not None:
+        targets = torch.tensor(named, dtype=torch.float64).T
+    else:
+        targets = evaluation_targets(episodes, c["eval_seed"], task.cfg.target_center, task.cfg.target_radius)
+    record, video = c["record"], c.get("video", 0)
+    recorder = Recorder(out_dir, label) if record else None
+    films = None
+    if video:
+        from .video import VideoWriter
+
+        films = VideoWriter(out_dir, label, c.get("video_fps", 25), c.get("video_size", 480),
+                            success_radius=task.cfg.success_radius)
+
+    def on_record(index: int, ep: dict) -> None:
+        if recorder and index < record:
+            recorder.add(index, ep)
+        if films and index < video:
+            films.add(index, ep)
+
     from tqdm.auto import tqdm
 
     bar = tqdm(total=episodes, unit="episodes", desc=label, dynamic_ncols=True)
     t0 = time.perf_counter()
     try:
-        eps = run_episodes(task, policy, targets, record=c["record"], on_record=recorder.add if recorder else None,
+        eps = run_episodes(task, policy, targets, record=max(record, video), on_record=on_record,
                            trace_every=c.get("record_every", 10), progress=bar.update,
                            signal_every=c.get("record_signals_every", 10))
     finally:
         bar.close()
         rrds = recorder.close() if recorder else []
+    mp4s = films.close(eps.game_time) if films else []
     metrics = eps.metrics()
     buf = io.StringIO()
     w = csv.writer(buf)
@@ -135,8 +199,34 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
         "label": label, "controller": run_cfg["controller"]["name"], "method": method_name(run_cfg["controller"]),
         "method_settings": method_settings(run_cfg["controller"]), "snake": f"{snake['segments']}x{snake['nodes']}",
         "seed": run_cfg.get("seed"), "policy": c["policy"], "metrics": metrics, "episodes_csv": str(episodes_csv),
-        "recordings": [str(p) for p in rrds], "seconds": time.perf_counter() - t0, "physics": task.physics,
-    } | ({"env_overrides": env_over} if env_over else {})
+        "recordings": [str(p) for p in rrds], "videos": [str(p) for p in mp4s], "seconds": time.perf_counter() - t0, "physics": task.physics,
+    } | ({"env_overrides": env_over} if env_over else {}) | ({"targets_outside_disk": [
+        list(t) for t in outside_disk(named, task.cfg.target_center, task.cfg.target_radius)],
+        "target_disk": [*task.cfg.target_center, task.cfg.target_radius]} if named is not None else {})
+
+
+def _point(t) -> str:
+    return f"({t[0]:g}, {t[1]:g})"
+
+
+def targets_note(c: dict, runs: list[dict]) -> str:
+    """Where the episodes' targets came from, for the table's footer: eval_seed's draw, or the targets given (and
+    which of them lie outside the training disk)."""
+    named = c.get("targets")
+    if named is None:
+        return f"targets from eval_seed={c['eval_seed']}"
+    note = outside_note(runs)
+    return "targets given: " + ", ".join(map(_point, named)) + (f" ({note})" if note else "")
+
+
+def outside_note(runs: list[dict]) -> str | None:
+    """'(12.5, 5) lies outside the training disk of radius 8 m around (4, 0)' for the named targets outside it."""
+    outside = list(dict.fromkeys(tuple(t) for r in runs for t in r.get("targets_outside_disk", [])))
+    if not outside:
+        return None
+    cx, cy, rad = next(r["target_disk"] for r in runs if "target_disk" in r)
+    return (f"{', '.join(map(_point, outside))} {'lies' if len(outside) == 1 else 'lie'} outside the training disk "
+            f"of radius {rad:g} m around {_point((cx, cy))}")
 
 
 def row_label(r: dict, by: str) -> str:
@@ -154,7 +244,18 @@ def row_label(r: dict, by: str) -> str:
 
 def main(cfg: DictConfig, out_dir: Path) -> dict:
     c = to_dict(cfg)
+    over = explicit_overrides()
+    named = named_targets(c.get("targets"))
+    if named is not None:
+        if "episodes" in over and c["episodes"] != len(named):
+            raise ConfigError(f"episodes={c['episodes']} does not fit the {len(named)} target(s) given: targets= "
+                              "plays one episode per target; drop episodes=.")
+        c["episodes"], c["targets"] = len(named), named
     validate(c)
+    if c.get("video"):
+        from .video import ffmpeg_exe
+
+        ffmpeg_exe()  # the extra, before anything is played
     device_of(c.get("device", "cpu"))
     set_threads(c)
     check_writable(out_dir)
@@ -162,7 +263,6 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
     if not paths and c["policy"] != "random":
         raise ConfigError("checkpoint is missing: give checkpoint=<run folder or checkpoint.pt>, or evaluate random "
                           "actions with policy=random.")
-    over = explicit_overrides()
     fixed = ignored_by_checkpoints(over) if paths else []
     if fixed:
         raise ConfigError(f"each checkpoint plays with the controller, snake and recipe it was trained with, so "
@@ -170,13 +270,16 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
                           f"{'it' if len(fixed) == 1 else 'them'} (random actions on a configured controller and "
                           "snake: policy=random without checkpoint).")
     runs_n = max(1, len(paths))
-    warn_if_short(out_dir, runs_n * (c["record"] * round(RECORDING_BYTES * c["env"]["time_limit"] / 50.0)
-                                     + c["episodes"] * 120) + 100_000,
-                  f"this evaluation's {runs_n * c['record']} recording(s), episodes CSVs and tables")
+    per_50s = c["record"] * RECORDING_BYTES + c.get("video", 0) * VIDEO_BYTES * (c.get("video_size", 480) / 480) ** 2
+    warn_if_short(out_dir, runs_n * (round(per_50s * c["env"]["time_limit"] / 50.0) + c["episodes"] * 120) + 100_000,
+                  f"this evaluation's {runs_n * c['record']} recording(s), {runs_n * c.get('video', 0)} video(s), "
+                  "episodes CSVs and tables")
     env_over = env_overrides(over, c) if paths else {}
     checkpoints = [ckpt_io.load(p) for p in paths]
     for ck in checkpoints:  # all refused before any is played
         ckpt_io.check_compatible(ck, ckpt_io.asked_identity(over, c))
+        if c["policy"] != "random":
+            ckpt_io.check_finite(ck)
     runs = []
     if not paths:  # random actions on the configured controller and snake
         runs.append(evaluate_one(c, c, None, f"random_{method_name(c['controller'])}_{c['snake']['segments']}x"
@@ -215,13 +318,15 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
     md = table(rows, by)
     seeds_note = ("± is the std across training seeds" if any(len(v) > 1 for v in groups.values())
                   else "± is the std over episodes")
-    md = md + f"\n{c['episodes']} episodes per run, {c['env']['time_limit']:g} s limit, targets from eval_seed=" \
-              f"{c['eval_seed']}; {seeds_note}.\n"
+    md = md + f"\n{c['episodes']} episodes per run, {c['env']['time_limit']:g} s limit, {targets_note(c, runs)}; " \
+              f"{seeds_note}.\n"
     result = {"table": summary, "runs": runs, "episodes": c["episodes"], "eval_seed": c["eval_seed"],
-              "time_limit": c["env"]["time_limit"]}
+              "time_limit": c["env"]["time_limit"]} | ({"targets": [list(t) for t in named]} if named else {})
     write_text(out_dir / "metrics.json", json.dumps(result, indent=2))
     write_text(out_dir / "table.md", md)
     print(md)
+    if named and outside_note(runs):
+        print(f"note: {outside_note(runs)}.")
     print(f"metrics: {out_dir / 'metrics.json'}\ntable: {out_dir / 'table.md'}")
     from .recording import episode_file
 
@@ -230,4 +335,8 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
             glob = out_dir / episode_file(r["label"])
             print(f"recordings: {glob}  ({len(r['recordings'])} file(s), one episode each; play them back together: "
                   f"rerun {glob})")
+        if r.get("videos"):
+            from .video import video_file
+
+            print(f"videos: {out_dir / video_file(r['label'])}  ({len(r['videos'])} MP4 file(s), one episode each)")
     return result

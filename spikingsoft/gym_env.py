@@ -22,6 +22,13 @@ The vector env steps every snake in one batched call. Autoreset follows gymnasiu
 destroyed and game_time (s, time of the first touch; 0 until then), each with its `_key` mask (all True).
 Keyword overrides: `controller_params`, `snake_params`, `env_params` (dicts of the Hydra keys), `dtype`, `device`,
 `compile`.
+
+`render_mode="rgb_array"` (both envs; `render_size` pixels square, default 256) makes `render()` return the picture
+of the snake now, (H, W, 3) uint8 (the vector env: a tuple of one per snake), drawn by `spikingsoft.render`: the
+training disk from above, the target at its true radius, the head's path since the reset, the body, the sim time
+and the segment torques. One frame per step, `metadata["render_fps"]` = the control rate (2 per second), so
+`gymnasium.wrappers.RecordVideo` (single env) and `gymnasium.wrappers.vector.RecordVideo` film episodes in real
+time (they need moviepy: the `video` extra). Without a render mode nothing is drawn or kept.
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ from .errors import ConfigError
 from .task import TargetReaching
 
 ENV_ID = "SpikingSoft/Snake-v0"
+RENDER_MODES = ["rgb_array"]
 INFO_KEYS = ("head_distance", "silence", "reached", "destroyed", "game_time")
 
 
@@ -107,6 +115,30 @@ def batch_infos(task: TargetReaching) -> dict[str, np.ndarray]:
     return out
 
 
+def check_render(render_mode: str | None, render_size: int) -> None:
+    """ConfigError (one sentence) for a render mode or size the envs cannot draw."""
+    if render_mode is None:
+        return
+    if render_mode not in RENDER_MODES:
+        raise ConfigError(f"render_mode={render_mode!r} is not supported; accepted: None, 'rgb_array'.")
+    if not (isinstance(render_size, int) and not isinstance(render_size, bool) and 16 <= render_size <= 4096):
+        raise ConfigError(f"render_size={render_size!r} is not valid: it must be a whole number of pixels from 16 "
+                          "to 4096.")
+
+
+def painter(task: TargetReaching, render_mode: str | None, render_size: int):
+    """The `render.LivePainter` of an env asked for `render_mode` (None: no painter, nothing drawn or kept)."""
+    if render_mode is None:
+        return None
+    from .render import LivePainter
+
+    return LivePainter(task, render_size)
+
+
+def _metadata(base: dict, task: TargetReaching) -> dict:
+    return {**base, "render_fps": task.cfg.control_hz}
+
+
 def _autoreset_mode(mode: str | AutoresetMode) -> AutoresetMode:
     """An AutoresetMode, or its name in any spelling ("next_step", "NextStep", "NEXT_STEP")."""
     modes = {"nextstep": AutoresetMode.NEXT_STEP, "samestep": AutoresetMode.SAME_STEP}
@@ -119,13 +151,17 @@ def _autoreset_mode(mode: str | AutoresetMode) -> AutoresetMode:
 class SnakeVectorEnv(VectorEnv):
     """`num_envs` snakes stepped together (module docstring for spaces, autoreset and infos)."""
 
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": RENDER_MODES, "render_fps": 2.0}
 
     def __init__(self, num_envs: int = 16, controller: str = "dts", snake: str = "3x3", seed: int = 0,
-                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, **task_kw: Any):
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, render_mode: str | None = None,
+                 render_size: int = 256, **task_kw: Any):
         self.autoreset_mode = _autoreset_mode(autoreset_mode)
-        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
+        check_render(render_mode, render_size)
         self.task = make_task(num_envs, controller, snake, seed, **task_kw)
+        self.metadata = _metadata({**type(self).metadata, "autoreset_mode": self.autoreset_mode}, self.task)
+        self.render_mode = render_mode
+        self._painter = painter(self.task, render_mode, render_size)
         self.num_envs = num_envs
         self.single_observation_space, self.single_action_space = spaces(self.task)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
@@ -138,7 +174,13 @@ class SnakeVectorEnv(VectorEnv):
             self.task.generator.manual_seed(int(seed))
         obs = self.task.reset()
         self._pending[:] = False
+        if self._painter is not None:
+            self._painter.update()
         return to_numpy(obs), batch_infos(self.task)
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """One (H, W, 3) uint8 picture per snake (render_mode "rgb_array"), or None without a render mode."""
+        return None if self._painter is None else tuple(self._painter.frames())
 
     def step(self, actions):
         a = torch.as_tensor(np.asarray(actions, dtype=np.float32), device=self.task.device)
@@ -146,17 +188,24 @@ class SnakeVectorEnv(VectorEnv):
         obs, rew = to_numpy(r.obs), to_numpy(r.reward)
         term, trunc = to_numpy(r.terminated), to_numpy(r.truncated)
         done = term | trunc
+        paint = self._painter
+        if paint is not None:
+            paint.update(False)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             restart = self._pending.copy()
             if restart.any():  # these snakes were stepped from their last state; that step is discarded
                 fresh = to_numpy(self.task.reset(torch.from_numpy(restart)))
                 obs[restart] = fresh[restart]
                 rew[restart], term[restart], trunc[restart] = 0.0, False, False
+                if paint is not None:
+                    paint.update(restart)
             self._pending = term | trunc
             return obs, rew, term, trunc, batch_infos(self.task)
         final_info = batch_infos(self.task)
         if done.any():
             obs = to_numpy(self.task.reset(torch.from_numpy(done)))
+            if paint is not None:
+                paint.update(done)
         infos: dict[str, Any] = batch_infos(self.task)
         if done.any():
             infos.update(final_obs=to_numpy(r.obs), _final_obs=done, final_info=final_info, _final_info=done)
@@ -170,14 +219,20 @@ class SingleSnakeEnv(gym.Env):
     truncated (the time limit, `env_params={"time_limit": ...}`, 50 s by default).
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": RENDER_MODES, "render_fps": 2.0}
 
-    def __init__(self, controller: str = "dts", snake: str = "3x3", seed: int = 0, render_mode: None = None,
-                 **task_kw: Any):
-        if render_mode is not None:
-            raise ConfigError(f"render_mode={render_mode!r} is not supported; record episodes with evaluate.py record=N.")
+    def __init__(self, controller: str = "dts", snake: str = "3x3", seed: int = 0, render_mode: str | None = None,
+                 render_size: int = 256, **task_kw: Any):
+        check_render(render_mode, render_size)
         self.task = make_task(1, controller, snake, seed, **task_kw)
+        self.metadata = _metadata(type(self).metadata, self.task)
+        self.render_mode = render_mode
+        self._painter = painter(self.task, render_mode, render_size)
         self.observation_space, self.action_space = spaces(self.task)
+
+    def render(self) -> np.ndarray | None:
+        """The (H, W, 3) uint8 picture of the snake now (render_mode "rgb_array"), or None without a render mode."""
+        return None if self._painter is None else self._painter.frame(0)
 
     def _info(self) -> dict[str, Any]:
         return {k: v[0].item() for k, v in batch_infos(self.task).items() if not k.startswith("_")}
@@ -187,11 +242,15 @@ class SingleSnakeEnv(gym.Env):
         if seed is not None:
             self.task.generator.manual_seed(int(seed))
         obs = self.task.reset()
+        if self._painter is not None:
+            self._painter.update()
         return to_numpy(obs)[0], self._info()
 
     def step(self, action):
         a = torch.as_tensor(np.asarray(action, dtype=np.float32), device=self.task.device)
         r = self.task.step(a.reshape(1, -1))
+        if self._painter is not None:
+            self._painter.update(False)
         return (to_numpy(r.obs)[0], float(r.reward[0]), bool(r.terminated[0]), bool(r.truncated[0]), self._info())
 
 

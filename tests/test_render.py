@@ -1,0 +1,166 @@
+"""The renderer (spikingsoft.render) against hand computations, and the pictures the envs give: gymnasium's
+render_mode="rgb_array" filmed by RecordVideo (single and vector env) and the TorchRL env's pixels recorded by
+VideoRecorder into a CSV logger, each video read back."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from spikingsoft.errors import ConfigError
+from spikingsoft.render import (BODY, TARGET, Artist, Canvas, diagonal_camera, scene_extent, text_bitmap,
+                                top_camera)
+
+FAST = {"control_hz": 20.0, "time_limit": 0.5}
+"""10 env steps of 50 substeps an episode."""
+
+
+def test_top_camera_maps_the_extent_onto_the_picture():
+    cam = top_camera((-2.0, 8.0, -3.0, 2.0), width=200)
+    assert (cam.width, cam.height, cam.scale) == (200, 100, 20.0)
+    uv, k = cam.project(np.array([[-2.0, 2.0, 0.3], [8.0, -3.0, 0.0], [0.0, 0.0, 0.0]]))
+    np.testing.assert_allclose(uv, [[0, 0], [200, 100], [40, 40]])  # x right, y up, z ignored
+    np.testing.assert_allclose(k, 20.0)
+
+
+def test_diagonal_camera_looks_at_the_centre_in_perspective():
+    cam = diagonal_camera((0.0, 10.0, -5.0, 5.0), width=300)
+    uv, k = cam.project(np.array([[5.0, 0.0, 0.0]]))
+    np.testing.assert_allclose(uv, [[150, 150]], atol=1e-9)
+    eye = np.array(cam.eye)
+    near, far = eye + 0.3 * (np.array([5.0, 0, 0]) - eye), eye + 0.9 * (np.array([5.0, 0, 0]) - eye)
+    _, ks = cam.project(np.stack((near, far)))
+    np.testing.assert_allclose(ks[0] / ks[1], 3.0)  # px per metre falls as 1 / depth
+    assert eye[2] > 0 and eye[0] < 5.0  # above and behind the centre
+
+
+def test_scene_extent_holds_the_points_and_the_disk_at_the_aspect():
+    x0, x1, y0, y1 = scene_extent(np.array([[12.5, 5.0], [-6.0, 0.0]]), margin=1.0, disk=(4.0, 0.0, 8.0))
+    assert (x0, x1) == (-7.0, 13.5) and math.isclose(y1 - y0, x1 - x0) and y0 < -9.0 and y1 > 9.0
+
+
+def test_a_disc_covers_the_integer_points_within_its_radius():
+    c = Canvas(40, 30, background=(0.0, 0.0, 0.0))
+    c.discs(np.array([[10.0, 12.0]]), 3.0, (1.0, 1.0, 1.0))
+    img = c.to_uint8()
+    expect = {(12 + dy, 10 + dx) for dy in range(-4, 5) for dx in range(-4, 5) if dx * dx + dy * dy <= 9.25}
+    got = {tuple(p) for p in np.argwhere(img[..., 0] == 255)}
+    assert got == expect and len(expect) == 29
+
+
+def test_supersampling_averages_the_subpixels():
+    c = Canvas(4, 4, supersample=2, background=(0.0, 0.0, 0.0))
+    c.rect(0.5, 0, 1, 1, (1.0, 1.0, 1.0))  # the right half of pixel (0, 0)
+    assert c.img.shape == (8, 8, 3) and c.to_uint8()[0, 0, 0] == 128 and c.to_uint8()[0, 1, 0] == 0
+
+
+def test_a_frame_draws_the_body_and_the_target_at_its_true_radius():
+    cam = top_camera((-7.0, 13.0, -10.0, 10.0), width=400)  # 20 px/m
+    art = Artist(cam)
+    art.target((9.0, -4.0), 0.25)
+    nodes = np.stack((np.linspace(0.0, -6.0, 10), np.zeros(10), np.zeros(10)), -1)
+    img = art.frame(nodes, time=1.5, torque=np.array([0.1, -0.1, 0.0]))
+    assert img.shape == (400, 400, 3) and img.dtype == np.uint8
+    red = np.all(img == np.round(np.array(TARGET) * 255).astype(np.uint8), axis=-1)
+    assert red[int((10 + 4.0) * 20), int((9.0 + 7.0) * 20)]  # the target's centre: row (y1 - y) s, column (x - x0) s
+    assert abs(red.sum() / (math.pi * (0.25 * 20) ** 2) - 1) < 0.2  # a disc of radius 0.25 m = 5 px
+    purple = np.all(img == np.round(np.array(BODY) * 255).astype(np.uint8), axis=-1)
+    rows, cols = np.nonzero(purple)
+    assert abs((rows.max() - rows.min() + 1) - 2 * 0.25 * 20) <= 2  # the tube is the rod's diameter thick
+    assert abs(cols.min() - (-6.0 + 7.0) * 20) <= 6 and abs(cols.max() - 7.0 * 20) <= 6
+    assert text_bitmap("t =  1.50 s", 11).max() > 0.9
+
+
+def gym_video_frames(path) -> tuple[int, tuple[int, int]]:
+    import imageio_ffmpeg
+
+    gen = imageio_ffmpeg.read_frames(str(path))
+    meta = next(gen)
+    return sum(1 for _ in gen), tuple(meta["size"])
+
+
+def test_gymnasium_record_video_films_an_episode(tmp_path):
+    gym = pytest.importorskip("gymnasium")
+    pytest.importorskip("moviepy")
+    from gymnasium.wrappers import RecordVideo
+
+    import spikingsoft.gym_env  # noqa: F401
+
+    env = gym.make("SpikingSoft/Snake-v0", render_mode="rgb_array", render_size=64, env_params=FAST)
+    assert env.metadata["render_modes"] == ["rgb_array"] and env.metadata["render_fps"] == 20.0
+    env = RecordVideo(env, str(tmp_path), episode_trigger=lambda e: True)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (64, 64, 3) and frame.dtype == np.uint8
+    steps, done = 0, False
+    while not done:
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        steps, done = steps + 1, term or trunc
+    captured = len(env.recorded_frames)
+    env.close()
+    assert (steps, captured) == (10, 11)  # 0.5 s at 20 Hz; the reset's frame and one a step
+    (video,) = tmp_path.glob("*.mp4")
+    n, size = gym_video_frames(video)
+    assert size == (64, 64) and n == captured - 1  # moviepy 2.2's writer leaves out a clip's last frame
+
+
+def test_gymnasium_vector_record_video_films_every_snake(tmp_path):
+    gym = pytest.importorskip("gymnasium")
+    pytest.importorskip("moviepy")
+    from gymnasium.wrappers.vector import RecordVideo
+
+    import spikingsoft.gym_env  # noqa: F401
+
+    envs = gym.make_vec("SpikingSoft/Snake-v0", num_envs=2, render_mode="rgb_array", render_size=64,
+                        env_params=FAST)
+    assert envs.metadata["render_fps"] == 20.0
+    frames = envs.render()
+    assert len(frames) == 2 and frames[0].shape == (64, 64, 3)
+    envs = RecordVideo(envs, str(tmp_path), episode_trigger=lambda e: e == 0)
+    envs.reset(seed=0)
+    for _ in range(11):  # the 10 steps of the episode, then the autoreset step that starts the next one
+        envs.step(envs.action_space.sample())
+    envs.close()
+    (video,) = tmp_path.glob("*episode-0.mp4")
+    n, size = gym_video_frames(video)
+    assert size == (128, 64) and n == 10  # both snakes side by side; 11 frames less moviepy's last
+
+
+def test_rendering_refuses_other_modes_in_one_sentence():
+    import gymnasium as gym
+
+    from spikingsoft.gym_env import SingleSnakeEnv, SnakeVectorEnv
+
+    with pytest.raises(ConfigError, match=r"render_mode='ansi' is not supported; accepted: None, 'rgb_array'\."):
+        SingleSnakeEnv(render_mode="ansi")
+    with pytest.raises(ConfigError, match=r"render_size=7 is not valid: it must be a whole number of pixels"):
+        SnakeVectorEnv(2, render_mode="rgb_array", render_size=7)
+    env = gym.make("SpikingSoft/Snake-v0", env_params=FAST)
+    env.reset(seed=0)
+    assert env.unwrapped._painter is None and env.unwrapped.render() is None  # nothing drawn or kept
+
+
+def test_torchrl_pixels_are_recorded_by_video_recorder(tmp_path):
+    from torchrl.envs import TransformedEnv
+    from torchrl.envs.utils import check_env_specs
+    from torchrl.record import VideoRecorder
+    from torchrl.record.loggers.csv import CSVLogger
+
+    from spikingsoft.env import SnakeEnv
+    from spikingsoft.gym_env import make_task
+
+    env = SnakeEnv(make_task(2, "torque", "3x3", env_params=FAST), from_pixels=True, pixels_size=48)
+    assert env.observation_spec["pixels"].shape == (2, 48, 48, 3)
+    check_env_specs(env)
+    logger = CSVLogger("run", log_dir=str(tmp_path), video_format="pt")
+    env = TransformedEnv(env, VideoRecorder(logger, tag="snake", in_keys=["pixels"], make_grid=False))
+    td = env.rollout(4, break_when_any_done=False)
+    env.transform.dump()
+    (saved,) = (tmp_path / "run" / "videos").glob("snake_*.pt")
+    video = torch.load(saved)
+    assert video.shape == (1, 2 * 5, 3, 48, 48) and video.dtype == torch.uint8  # (reset + 4 steps) x 2 snakes
+    torch.testing.assert_close(video[0, 2 * 4 + 1], td["next", "pixels"][1, 3].permute(2, 0, 1))  # last, snake 1
+    assert not torch.equal(video[0, 0], video[0, 8])  # the snake moved
+    plain = SnakeEnv(make_task(2, "torque", "3x3", env_params=FAST))
+    assert "pixels" not in plain.observation_spec.keys() and plain.painter is None
