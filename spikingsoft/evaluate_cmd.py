@@ -340,3 +340,22 @@ def main(cfg: DictConfig, out_dir: Path) -> dict:
 
             print(f"videos: {out_dir / video_file(r['label'])}  ({len(r['videos'])} MP4 file(s), one episode each)")
     return result
+
+
+def traced_episodes(policy: str | Path, targets: list[tuple[float, float]], time_limit: float = 50.0,
+                    trace_every: int = 10, signal_every: int = 10) -> tuple[dict, list[dict]]:
+    """Play a checkpoint's deterministic policy (a shipped name such as 'dts_3x3', a run folder or a checkpoint.pt)
+    on `targets` [(x, y), ...], m, as evaluate.py plays it (its physics, `time_limit` s, one episode a target, all
+    at once), tracing every episode (bodies every `trace_every`, torques every `signal_every` substeps: 100 Hz).
+    Returns (the run's config, one trace a target: evaluation._episode_trace's arrays, plus `game_time`, s, and
+    `destroyed`), for the figures and videos of shipped policies."""
+    from .pretrained import resolve
+
+    ck = ckpt_io.load(resolve(policy))
+    task = build_task(protocol_config(ck["config"], time_limit), num_envs=len(targets), seed=0)
+    traces: dict[int, dict] = {}
+    eps = run_episodes(task, checkpoint_policy(task, ck), torch.tensor(targets, dtype=torch.float64).T,
+                       record=len(targets), on_record=traces.__setitem__, trace_every=trace_every,
+                       signal_every=signal_every)
+    return ck["config"], [traces[i] | {"game_time": float(eps.game_time[i]), "destroyed": bool(eps.destroyed[i])}
+                          for i in range(len(targets))]

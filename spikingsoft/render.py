@@ -160,14 +160,25 @@ def densify(uv: np.ndarray, radius: np.ndarray, step: float = 0.5) -> tuple[np.n
     return np.concatenate((pts, uv[-1:])), np.concatenate((rad, radius[-1:]))
 
 
+def _rgb(color) -> np.ndarray:
+    """A colour (3,) in [0, 1] as uint8-scale floats (3,)."""
+    return np.asarray(color, dtype=np.float32) * 255.0
+
+
+def _blend(region: np.ndarray, color, alpha) -> np.ndarray:
+    """uint8 pixels (..., 3) with `color` over them at opacity alpha (a number or an array broadcasting to them)."""
+    return (region * (1.0 - alpha) + _rgb(color) * alpha + 0.5).astype(np.uint8)
+
+
 class Canvas:
-    """An (H, W, 3) float32 picture in [0, 1], `supersample` times the output's size in each direction."""
+    """An (H, W, 3) uint8 picture, `supersample` times the output's size in each direction; colours are given as
+    (r, g, b) in [0, 1]."""
 
     def __init__(self, width: int, height: int, supersample: int = 1, background=BACKGROUND):
         self.ss = int(supersample)
         self.W, self.H = width * self.ss, height * self.ss
-        self.img = np.empty((self.H, self.W, 3), dtype=np.float32)
-        self.img[:] = background
+        self.img = np.empty((self.H, self.W, 3), dtype=np.uint8)
+        self.img[:] = np.round(_rgb(background)).astype(np.uint8)
 
     def copy(self) -> "Canvas":
         c = Canvas.__new__(Canvas)
@@ -193,9 +204,9 @@ class Canvas:
         """Blend `color` over the pixels at flat indices idx with opacity alpha."""
         flat = self.img.reshape(-1, 3)
         if alpha >= 1.0:
-            flat[idx] = color
+            flat[idx] = np.round(_rgb(color)).astype(np.uint8)
         else:
-            flat[idx] = flat[idx] * (1 - alpha) + np.asarray(color, dtype=np.float32) * alpha
+            flat[idx] = _blend(flat[idx], color, alpha)
 
     def discs(self, uv, radius, color, alpha: float = 1.0) -> None:
         self.paint(self.mask(uv, radius), color, alpha)
@@ -211,11 +222,10 @@ class Canvas:
         a, b = max(0, int(round(min(x0, x1) * s))), min(self.W, int(round(max(x0, x1) * s)))
         c, d = max(0, int(round(min(y0, y1) * s))), min(self.H, int(round(max(y0, y1) * s)))
         if a < b and c < d:
-            region = self.img[c:d, a:b]
-            region[:] = region * (1 - alpha) + np.asarray(color, dtype=np.float32) * alpha
+            self.img[c:d, a:b] = _blend(self.img[c:d, a:b], color, alpha)
 
     def image(self, x: int, y: int, pixels: np.ndarray) -> None:
-        """Paste an (h, w, 3) float image in [0, 1] with its top-left corner at output pixel (x, y)."""
+        """Paste an (h, w, 3) uint8 image with its top-left corner at output pixel (x, y)."""
         s = self.ss
         if s > 1:
             pixels = np.repeat(np.repeat(pixels, s, axis=0), s, axis=1)
@@ -233,23 +243,19 @@ class Canvas:
         y0 = int(round(y * self.ss))
         a, b = max(0, x0), min(self.W, x0 + w)
         c, d = max(0, y0), min(self.H, y0 + h)
-        if a >= b or c >= d:
-            return
-        al = alpha[c - y0:d - y0, a - x0:b - x0, None]
-        region = self.img[c:d, a:b]
-        region[:] = region * (1 - al) + np.asarray(color, dtype=np.float32) * al
+        if a < b and c < d:
+            self.img[c:d, a:b] = _blend(self.img[c:d, a:b], color, alpha[c - y0:d - y0, a - x0:b - x0, None])
 
     def to_uint8(self) -> np.ndarray:
-        """(H / ss, W / ss, 3) uint8, box-filtered from the supersampled picture."""
-        img = self.img
-        if self.ss > 1:
-            s = self.ss
-            acc = np.zeros((self.H // s, self.W // s, 3), dtype=np.float32)
-            for i in range(s):
-                for j in range(s):
-                    acc += img[i::s, j::s]
-            img = acc * (1.0 / (s * s))
-        return (np.clip(img, 0, 1) * 255 + 0.5).astype(np.uint8)
+        """(H / ss, W / ss, 3) uint8, box-filtered from the supersampled picture (a copy)."""
+        if self.ss == 1:
+            return self.img.copy()
+        s = self.ss
+        acc = np.zeros((self.H // s, self.W // s, 3), dtype=np.uint16)
+        for i in range(s):
+            for j in range(s):
+                acc += self.img[i::s, j::s]
+        return ((acc + (s * s) // 2) // (s * s)).astype(np.uint8)
 
 
 @lru_cache(maxsize=8)

@@ -134,8 +134,8 @@ def torque_strip(times: np.ndarray, t_sig: np.ndarray, torque: np.ndarray, scale
     idx = np.searchsorted(t_sig, times, side="right") - 1
     colors = torque_colors(torque[np.clip(idx, 0, len(t_sig) - 1)], scale)  # (width, m, 3)
     colors[idx < 0] = 1.0
-    band = np.repeat(colors.transpose(1, 0, 2), row, axis=0)  # (m·row, width, 3)
-    band[row - 1::row] = 0.75  # a grey line under each segment's row
+    band = np.repeat((colors.transpose(1, 0, 2) * 255 + 0.5).astype(np.uint8), row, axis=0)  # (m·row, width, 3)
+    band[row - 1::row] = 190  # a grey line under each segment's row
     c.image(0, height - band.shape[0] - 2, band)
     return c.to_uint8()
 
