@@ -1,7 +1,12 @@
-"""Draw the paper's Figs. 2 and 3 (the DTS neuron) and Fig. 4 (training curves) as PNGs.
+"""Draw the paper's Figs. 2 and 3 (the DTS neuron), Fig. 4 (training curves) and Figs. 5 and 6 (episodes of the
+shipped policies as after-images) as PNGs, and the README's GIF.
 
     python -m spikingsoft.figures [--out docs] [--seconds S]              Figs. 2 and 3
     python -m spikingsoft.figures figure4 RUN_OR_FOLDER [...] [--by method|size|both] [--out docs] [--smooth K]
+    python -m spikingsoft.figures figure5 [--out docs] [--every S]        Fig. 5: dts_3x3 on targets around the start
+    python -m spikingsoft.figures figure6 [--out docs] [--every S]        Fig. 6: cpg, vanilla (±0.1, ±50), dts on
+                                                                          (9, -4) and (12.5, 5)
+    python -m spikingsoft.figures gif [--policy dts_3x3] [--target X Y] [--out docs/dts_3x3.gif]
 
     dts_figure3.png  the sine-input example (Fig. 3): input, weighted input, membrane potential, thresholds, spikes
     dts_figure2.png  the car on a spring driven by one neuron (Fig. 2 b and c): phase portraits q vs q̇ from
@@ -9,6 +14,14 @@
     figure4_method.png  training episode reward against frames, mean ± std across seeds, one curve per controller
                         (snake 3x3 runs only)
     figure4_size.png    the same, one curve per snake size (dts runs only)
+    figure5.png         dts_3x3 on FIG5_TARGETS: top views (first row) and diagonal views (second row)
+    figure6.png         the shipped cpg_3x3, torque_3x3, torque50_3x3 and dts_3x3 (rows) on (9, -4) and (12.5, 5),
+                        each a top view and a diagonal view (columns)
+
+Figs. 5 and 6 play the shipped policies (`pretrained/`) as evaluate.py does (50 s, deterministic) and draw each
+episode with `spikingsoft.render.afterimages`: the body every `--every` s (default 2), fading from faint to the
+opaque last pose (the touch, or 50 s), over the head's path and the target at its true radius (0.25 m), the ring
+the training disk (radius 8 m around (4, 0)).
 
 Figs. 2 and 3 come from `spikingsoft.controllers.dts_examples`; Fig. 4 from training run folders (any folder
 holding checkpoint.pt below the given paths; its identity says controller and snake, its CSV logs the curve).
@@ -393,14 +406,167 @@ def success_main(argv: list[str]) -> None:
         raise SystemExit(f"error: {e}") from None
 
 
+# --- Figs. 5 and 6: episodes of the shipped policies ----------------------------------------------------------------
+FIG6_TARGETS = ((9.0, -4.0), (12.5, 5.0))
+"""The paper's two targets of Fig. 6, m."""
+FIG6_POLICIES = (("cpg_3x3", "CPG"), ("torque_3x3", "vanilla RL, |Γ| ≤ 0.1 N·m"),
+                 ("torque50_3x3", "vanilla RL, |Γ| ≤ 50 N·m\n(the paper's bound)"), ("dts_3x3", "SpikingSoft"))
+"""(shipped policy, row label), the paper's rows (CPG, vanilla, SpikingSoft) and vanilla at the paper's bound."""
+FIG5_TARGETS = ((10.0, 3.0), (4.0, -6.0), (-2.0, 5.0), (-3.0, -2.0))
+"""Fig. 5's targets, m: ahead, to the right, to the left behind, behind the start (all inside the training disk)."""
+AFTERIMAGE_EVERY = 2.0
+"""s between the after-images of Figs. 5 and 6."""
+PANEL_PX = 420
+
+
+def outcome(ep: dict) -> str:
+    """'touched at 18.49 s', 'not reached in 50 s' or 'destroyed at 3.5 s' for a traced episode."""
+    from .video import episode_end
+
+    t = episode_end(ep)
+    if ep.get("destroyed"):
+        return f"destroyed at {t:.1f} s"
+    return f"touched at {t:.2f} s" if ep["success"] else f"not reached in {t:.0f} s"
+
+
+def _point(t) -> str:
+    return f"({t[0]:g}, {t[1]:g})"
+
+
+def episode_extent(eps: list[dict], margin: float = 1.5) -> tuple[float, float, float, float]:
+    """The square ground box of a figure's panels: the training disk, the targets, the start bodies, the paths."""
+    from .render import scene_extent
+
+    pts = [np.asarray(ep["node_positions"])[:, 0, :2] for ep in eps]
+    pts += [np.asarray(ep["node_positions"])[0, :, :2] for ep in eps] + [np.asarray(ep["target"])[None] for ep in eps]
+    return scene_extent(np.concatenate(pts), margin=margin)
+
+
+def draw_episodes(grid: list[list[tuple[dict, str]]], row_labels: list[str], path: Path, title: str,
+                  every: float = AFTERIMAGE_EVERY) -> Path:
+    """A figure of after-image panels: grid[r][c] = (episode trace, 'top' or 'diagonal'), every panel on the same
+    ground box; top views with axes in metres, each panel titled with its target and outcome."""
+    from .render import afterimages, diagonal_camera, top_camera
+    from .video import episode_end
+
+    eps = [ep for row in grid for ep, _ in row]
+    extent = episode_extent(eps)
+    cams = {"top": top_camera(extent, PANEL_PX, PANEL_PX), "diagonal": diagonal_camera(extent, PANEL_PX)}
+    rows, cols = len(grid), max(len(r) for r in grid)
+    fig = Figure(figsize=(3.2 * cols, 3.35 * rows + 0.5), layout="constrained")
+    axes = np.atleast_2d(fig.subplots(rows, cols, squeeze=False))
+    for r, row in enumerate(grid):
+        for c, (ep, view) in enumerate(row):
+            ax = axes[r, c]
+            img = afterimages(cams[view], ep["node_positions"], ep["body_time"], episode_end(ep), ep["target"],
+                              every=every)
+            if view == "top":
+                ax.imshow(img, extent=extent, interpolation="antialiased")
+                ax.tick_params(labelsize=7)
+            else:
+                ax.imshow(img, interpolation="antialiased")
+                ax.set_xticks([])
+                ax.set_yticks([])
+            ax.set_title(f"{_point(ep['target'])}, {view}: {outcome(ep)}", fontsize=8)
+        axes[r, 0].set_ylabel(row_labels[r], fontsize=9)
+        for c in range(len(row), cols):
+            axes[r, c].axis("off")
+    fig.suptitle(title, fontsize=10)
+    save_figure(fig, path, dpi=110)
+    return path
+
+
+def _episodes_of(policy: str, targets) -> list[dict]:
+    from .evaluate_cmd import traced_episodes
+
+    return traced_episodes(policy, [tuple(t) for t in targets])[1]
+
+
+def draw_figure6(path: Path, every: float = AFTERIMAGE_EVERY) -> tuple[Path, list[str]]:
+    """Fig. 6: each of FIG6_POLICIES on FIG6_TARGETS (top and diagonal view each); returns the path and one line
+    per episode ('dts_3x3 (12.5, 5): touched at 26.87 s')."""
+    grid, lines = [], []
+    for name, _ in FIG6_POLICIES:
+        eps = _episodes_of(name, FIG6_TARGETS)
+        grid.append([(ep, view) for ep in eps for view in ("top", "diagonal")])
+        lines += [f"{name} {_point(ep['target'])}: {outcome(ep)}" for ep in eps]
+    title = (f"Fig. 6: the shipped 3x3 policies on the paper's targets, after-images every {every:g} s (the ring: "
+             "the training targets' disk)")
+    return draw_episodes(grid, [label for _, label in FIG6_POLICIES], path, title, every), lines
+
+
+def draw_figure5(path: Path, policy: str = "dts_3x3", every: float = AFTERIMAGE_EVERY) -> tuple[Path, list[str]]:
+    """Fig. 5: `policy` on FIG5_TARGETS, top views above diagonal views; returns the path and one line per episode."""
+    eps = _episodes_of(policy, FIG5_TARGETS)
+    grid = [[(ep, "top") for ep in eps], [(ep, "diagonal") for ep in eps]]
+    title = f"Fig. 5: the shipped {policy} (SpikingSoft) on targets around the start, after-images every {every:g} s"
+    return draw_episodes(grid, ["top view", "diagonal view"], path, title, every), \
+        [f"{policy} {_point(ep['target'])}: {outcome(ep)}" for ep in eps]
+
+
+def episodes_main(which: str, argv: list[str]) -> None:
+    parser = argparse.ArgumentParser(prog=f"python -m spikingsoft.figures {which}",
+                                     description=f"Fig. {which[-1]} from the shipped policies (module docstring).")
+    parser.add_argument("--out", default="docs", help="folder for the PNG (created if missing; default: docs)")
+    parser.add_argument("--every", type=float, default=AFTERIMAGE_EVERY,
+                        help=f"seconds between after-images (default {AFTERIMAGE_EVERY:g})")
+    args = parser.parse_args(argv)
+    try:
+        if not args.every > 0:
+            raise ConfigError(f"--every {args.every:g} is not valid: it must be a positive number of seconds.")
+        torch.set_num_threads(min(2, torch.get_num_threads()))
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        draw = draw_figure5 if which == "figure5" else draw_figure6
+        path, lines = draw(out / f"{which}.png", every=args.every)
+        print("\n".join(lines))
+        print(f"wrote {path}")
+    except USER_ERRORS as e:
+        raise SystemExit(f"error: {e}") from None
+
+
+GIF_TARGET = (12.5, 5.0)
+"""The README GIF's target: Fig. 6's, outside the training disk, which only SpikingSoft reaches in the paper."""
+
+
+def gif_main(argv: list[str]) -> None:
+    parser = argparse.ArgumentParser(prog="python -m spikingsoft.figures gif",
+                                     description="An animated GIF of a shipped policy's episode (the README's).")
+    parser.add_argument("--policy", default="dts_3x3", help="a shipped policy, run folder or checkpoint")
+    parser.add_argument("--target", nargs=2, type=float, default=GIF_TARGET, metavar=("X", "Y"))
+    parser.add_argument("--out", default="docs/dts_3x3.gif", help="the GIF to write")
+    parser.add_argument("--width", type=int, default=360)
+    parser.add_argument("--rate", type=float, default=5.0, help="frames per second of sim time (default 5)")
+    parser.add_argument("--speed", type=float, default=3.0, help="playback speed over sim time (default 3)")
+    args = parser.parse_args(argv)
+    try:
+        from .video import episode_frames, write_gif
+
+        torch.set_num_threads(min(2, torch.get_num_threads()))
+        (ep,) = _episodes_of(args.policy, [tuple(args.target)])
+        title = f"{Path(str(args.policy)).name}, target {_point(args.target)}"
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        path, n = write_gif(out, episode_frames(ep, args.width, args.rate, title, supersample=2),
+                            fps=args.rate * args.speed)
+        print(f"{Path(str(args.policy)).name} {_point(args.target)}: {outcome(ep)}\nwrote {path} ({n} frames)")
+    except USER_ERRORS as e:
+        raise SystemExit(f"error: {e}") from None
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["figure4"]:
         return figure4_main(argv[1:])
+    if argv[:1] in (["figure5"], ["figure6"]):
+        return episodes_main(argv[0], argv[1:])
+    if argv[:1] == ["gif"]:
+        return gif_main(argv[1:])
     if argv[:1] == ["success"]:
         return success_main(argv[1:])
     parser = argparse.ArgumentParser(prog="python -m spikingsoft.figures", description=__doc__.splitlines()[0],
-                                     epilog="Fig. 4 (training curves): python -m spikingsoft.figures figure4 -h; success "
+                                     epilog="Fig. 4 (training curves): python -m spikingsoft.figures figure4 -h; Figs. 5 "
+                                            "and 6: figure5 -h, figure6 -h; the README's GIF: gif -h; success "
                                             "against frames: python -m spikingsoft.figures success -h")
     parser.add_argument("--out", default="docs", help="folder for the PNGs (created if missing; default: docs)")
     parser.add_argument("--seconds", type=float, default=30.0, help="simulated time for Fig. 2, s (default 30)")

@@ -115,7 +115,7 @@ def top_camera(extent: tuple[float, float, float, float], width: int = 480, heig
 
 
 def diagonal_camera(extent: tuple[float, float, float, float], width: int = 480, height: int | None = None,
-                    azimuth: float = -120.0, elevation: float = 38.0, fov: float = 42.0) -> Camera:
+                    azimuth: float = -120.0, elevation: float = 40.0, fov: float = 42.0) -> Camera:
     """A perspective view of the ground box `extent` (x0, x1, y0, y1), m: the eye sits at `azimuth` degrees (from
     +x, counter-clockwise; -120: behind the start, to the right of the snake's path) and `elevation` degrees above
     the box's centre, far enough for the box to fill the `fov`-degree field of view."""
@@ -123,7 +123,7 @@ def diagonal_camera(extent: tuple[float, float, float, float], width: int = 480,
     x0, x1, y0, y1 = extent
     c = np.array(((x0 + x1) / 2, (y0 + y1) / 2, 0.0))
     radius = 0.5 * math.hypot(x1 - x0, y1 - y0)
-    dist = radius / math.tan(math.radians(fov) / 2) * 0.92
+    dist = radius / math.tan(math.radians(fov) / 2) * 0.8
     a, e = math.radians(azimuth), math.radians(elevation)
     eye = c + dist * np.array((math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)))
     focal = (width / 2) / math.tan(math.radians(fov) / 2)
@@ -462,3 +462,28 @@ class LivePainter:
     def frames(self) -> np.ndarray:
         """(B, H, W, 3) uint8, every snake."""
         return np.stack([self.frame(i) for i in range(self.task.num_envs)])
+
+
+def afterimages(camera: Camera, nodes: np.ndarray, times: np.ndarray, t_end: float, target, every: float = 2.0,
+                success_radius: float = 0.25, disk: tuple[float, float, float] | None = (4.0, 0.0, 8.0),
+                supersample: int = 3, faint: float = 0.18) -> np.ndarray:
+    """One episode as after-images (Figures 5 and 6): the body nodes (T, N+1, 3), sampled at `times` (T,), s, drawn
+    at t = 0, every, 2·every, ... up to `t_end` and at `t_end` itself, fading from opacity `faint` (the first) to
+    0.75 (the last before the end) with the end's body opaque, over the head's path up to `t_end` and the target
+    (x, y) at its true radius `success_radius`, m: (H, W, 3) uint8."""
+    art = Artist(camera, disk=disk, supersample=supersample)
+    c = art.base.copy()
+    nodes, times = np.asarray(nodes, dtype=np.float64), np.asarray(times, dtype=np.float64)
+    upto = int(np.searchsorted(times, t_end + 1e-9, side="right"))
+    art.path(c, nodes[:max(upto, 1), 0, :2], width=0.9)
+    shots = np.append(np.arange(0.0, t_end - 1e-9, every), t_end)
+    idx = np.minimum(np.searchsorted(times, shots - 1e-9), len(times) - 1)
+    for k, i in enumerate(idx[:-1]):
+        art.body(c, nodes[i], alpha=faint + (0.75 - faint) * k / max(1, len(shots) - 2), head=False)
+    art.target_on(c, target, success_radius)  # over the faded bodies, under the last one
+    art.body(c, nodes[idx[-1]])
+    uv, k = camera.project(np.array([[target[0], target[1], 0.0]]))
+    a = np.linspace(0, 2 * np.pi, 49)
+    ring = uv[0] + success_radius * k[0] * np.stack((np.cos(a), np.sin(a)), -1)
+    c.line(ring, 0.6, TARGET)  # its outline over everything
+    return c.to_uint8()

@@ -164,3 +164,45 @@ def test_torchrl_pixels_are_recorded_by_video_recorder(tmp_path):
     assert not torch.equal(video[0, 0], video[0, 8])  # the snake moved
     plain = SnakeEnv(make_task(2, "torque", "3x3", env_params=FAST))
     assert "pixels" not in plain.observation_spec.keys() and plain.painter is None
+
+
+def crawl(seconds=4.0, target=(9.0, -4.0), success=True):
+    """A made-up traced episode: a straight 10-node body crawling along +x at 1 m/s, 100 Hz."""
+    tb = np.arange(1, int(seconds * 100) + 1) / 100
+    x = np.zeros((len(tb), 10, 3))
+    x[:, :, 0] = np.linspace(0, -6, 10)[None] + tb[:, None]
+    return {"body_time": tb, "node_positions": x, "target": np.array(target), "success": success,
+            "game_time": seconds, "destroyed": False}
+
+
+def test_afterimages_fade_from_the_first_body_to_the_opaque_last():
+    from spikingsoft.render import BACKGROUND, afterimages
+
+    cam = top_camera((-7.0, 13.0, -10.0, 10.0), width=200)  # 10 px/m
+    ep = crawl(4.0)
+    img = afterimages(cam, ep["node_positions"], ep["body_time"], 4.0, ep["target"], every=2.0, supersample=1,
+                      faint=0.2)
+    row = 100  # y = 0
+    col = lambda x: int(round((x + 7.0) * 10))  # noqa: E731
+    bg, body = np.round(np.array(BACKGROUND) * 255), np.round(np.array(BODY) * 255)
+    # bodies at t = 0, 2 (faded) and 4 s (opaque): x = -6 ... 0, -4 ... 2, -2 ... 4; only the first covers x = -5.5
+    first = img[row, col(-5.5)].astype(float)
+    np.testing.assert_allclose(first, 0.8 * bg + 0.2 * body, atol=1.5)
+    np.testing.assert_array_equal(img[row, col(3.5)], body)  # the last body only
+    assert np.all(img[row, col(3.5) + 12] == np.round(np.array(BACKGROUND) * 255))  # ahead of the head: ground
+
+
+def test_figure_panels_and_the_commands_one_sentence(tmp_path):
+    from PIL import Image
+
+    from spikingsoft.figures import draw_episodes, main, outcome
+
+    a, b = crawl(4.0), crawl(3.0, target=(12.5, 5.0), success=False)
+    assert (outcome(a), outcome(b)) == ("touched at 4.00 s", "not reached in 3 s")
+    path = draw_episodes([[(a, "top"), (a, "diagonal")], [(b, "top"), (b, "diagonal")]], ["one", "two"],
+                         tmp_path / "f.png", "test")
+    with Image.open(path) as im:
+        w, h = im.size
+    assert 600 < w < 800 and 650 < h < 900  # 2 x 2 panels of 3.2 x 3.35 in (+ title) at 110 dpi
+    with pytest.raises(SystemExit, match=r"^error: --every 0 is not valid: it must be a positive number of "):
+        main(["figure6", "--every", "0", "--out", str(tmp_path)])
