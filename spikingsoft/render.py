@@ -12,8 +12,9 @@ orthographic view from above (x to the right, y up), `diagonal_camera` a perspec
 the start, looking at the scene's centre. Shapes are stamped as discs of integer pixels (a body element is a row
 of discs along its centreline, radius the rod's), optionally supersampled (`supersample`) and box-filtered for
 smooth edges; text comes from matplotlib's FreeType bindings (no figure, no Agg canvas). Measured on 2 cores
-(README, "Throughput"): several hundred 480x480 frames/s at 3x3 and 5x3, a 50 s episode's video in seconds;
-matplotlib's Agg, redrawing one reused figure, made about 40 frames/s of the same picture.
+(README, "Throughput"; benchmarks/render_throughput.py): about 400-500 video frames/s of 480 px at 3x3 and 5x3, a
+50 s episode's MP4 in 5-9 s; matplotlib's Agg, redrawing one reused figure, made 20-28 frames/s of the same
+picture.
 """
 
 from __future__ import annotations
