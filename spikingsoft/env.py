@@ -31,9 +31,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from .errors import ConfigError
 from .task import TargetReaching
-
 
 class SnakeEnv(EnvBase):
     """A batched TorchRL env over a `TargetReaching` task; `from_pixels`: a `pixels` key too (module docstring)."""
@@ -43,12 +41,9 @@ class SnakeEnv(EnvBase):
         self.task = task
         self.painter = None
         if from_pixels:
-            if not (isinstance(pixels_size, int) and not isinstance(pixels_size, bool) and 16 <= pixels_size <= 4096):
-                raise ConfigError(f"pixels_size={pixels_size!r} is not valid: it must be a whole number of pixels "
-                                  "from 16 to 4096.")
-            from .render import LivePainter
+            from .render import LivePainter, check_pixels
 
-            self.painter = LivePainter(task, pixels_size)
+            self.painter = LivePainter(task, check_pixels(pixels_size, "pixels_size"))
         B, dtype = task.num_envs, task.dtype
         lo, hi = task.controller.action_bounds
         self.action_spec = Bounded(low=lo, high=hi, shape=(B, task.action_dim), dtype=dtype, device=self.device)

@@ -114,9 +114,9 @@ def validate(c: dict) -> None:
     if not (isinstance(fps, int) and not isinstance(fps, bool) and 1 <= fps <= 100):
         raise ConfigError(f"video_fps={fps!r} is not valid: it must be a whole number of frames per second from 1 "
                           "to 100.")
-    if not (isinstance(size, int) and not isinstance(size, bool) and 64 <= size <= 1920 and size % 2 == 0):
-        raise ConfigError(f"video_size={size!r} is not valid: it must be an even whole number of pixels from 64 to "
-                          "1920.")
+    from .render import check_pixels
+
+    check_pixels(size, "video_size", 64, 1920, even=True)
 
 
 FIXED_BY_CHECKPOINT = ("controller", "snake", "ppo", "num_envs", "dtype", "seed")
@@ -205,7 +205,8 @@ def evaluate_one(run_cfg: dict, c: dict, ck: dict | None, label: str, out_dir: P
         "target_disk": [*task.cfg.target_center, task.cfg.target_radius]} if named is not None else {})
 
 
-def _point(t) -> str:
+def point_text(t) -> str:
+    """A ground point (x, y) as '(12.5, 5)'."""
     return f"({t[0]:g}, {t[1]:g})"
 
 
@@ -216,7 +217,7 @@ def targets_note(c: dict, runs: list[dict]) -> str:
     if named is None:
         return f"targets from eval_seed={c['eval_seed']}"
     note = outside_note(runs)
-    return "targets given: " + ", ".join(map(_point, named)) + (f" ({note})" if note else "")
+    return "targets given: " + ", ".join(map(point_text, named)) + (f" ({note})" if note else "")
 
 
 def outside_note(runs: list[dict]) -> str | None:
@@ -225,8 +226,8 @@ def outside_note(runs: list[dict]) -> str | None:
     if not outside:
         return None
     cx, cy, rad = next(r["target_disk"] for r in runs if "target_disk" in r)
-    return (f"{', '.join(map(_point, outside))} {'lies' if len(outside) == 1 else 'lie'} outside the training disk "
-            f"of radius {rad:g} m around {_point((cx, cy))}")
+    return (f"{', '.join(map(point_text, outside))} {'lies' if len(outside) == 1 else 'lie'} outside the training disk "
+            f"of radius {rad:g} m around {point_text((cx, cy))}")
 
 
 def row_label(r: dict, by: str) -> str:

@@ -58,9 +58,11 @@ from .controllers.dts_examples import (  # noqa: E402
 )
 from .controllers import method_name  # noqa: E402
 from .errors import USER_ERRORS, ConfigError  # noqa: E402
+from .evaluate_cmd import point_text  # noqa: E402
 from .files import save_figure  # noqa: E402
 from .training import checkpoint as ckpt_io  # noqa: E402
 from .training.logs import read_scalars  # noqa: E402
+from .video import outcome_text as outcome  # noqa: E402
 
 PHASE_LABELS = ("triggers: $u_n<0<u_p$", "stops: $0<u_n<u_p$", "mirror: $u_n<u_p<0$")
 
@@ -419,20 +421,6 @@ AFTERIMAGE_EVERY = 2.0
 PANEL_PX = 420
 
 
-def outcome(ep: dict) -> str:
-    """'touched at 18.49 s', 'not reached in 50 s' or 'destroyed at 3.5 s' for a traced episode."""
-    from .video import episode_end
-
-    t = episode_end(ep)
-    if ep.get("destroyed"):
-        return f"destroyed at {t:.1f} s"
-    return f"touched at {t:.2f} s" if ep["success"] else f"not reached in {t:.0f} s"
-
-
-def _point(t) -> str:
-    return f"({t[0]:g}, {t[1]:g})"
-
-
 def episode_extent(eps: list[dict], margin: float = 1.5) -> tuple[float, float, float, float]:
     """The square ground box of a figure's panels: the training disk, the targets, the start bodies, the paths."""
     from .render import scene_extent
@@ -467,7 +455,7 @@ def draw_episodes(grid: list[list[tuple[dict, str]]], row_labels: list[str], pat
                 ax.imshow(img, interpolation="antialiased")
                 ax.set_xticks([])
                 ax.set_yticks([])
-            ax.set_title(f"{_point(ep['target'])}, {view}: {outcome(ep)}", fontsize=8)
+            ax.set_title(f"{point_text(ep['target'])}, {view}: {outcome(ep)}", fontsize=8)
         axes[r, 0].set_ylabel(row_labels[r], fontsize=9)
         for c in range(len(row), cols):
             axes[r, c].axis("off")
@@ -489,7 +477,7 @@ def draw_figure6(path: Path, every: float = AFTERIMAGE_EVERY) -> tuple[Path, lis
     for name, _ in FIG6_POLICIES:
         eps = _episodes_of(name, FIG6_TARGETS)
         grid.append([(ep, view) for ep in eps for view in ("top", "diagonal")])
-        lines += [f"{name} {_point(ep['target'])}: {outcome(ep)}" for ep in eps]
+        lines += [f"{name} {point_text(ep['target'])}: {outcome(ep)}" for ep in eps]
     title = (f"Fig. 6: the shipped 3x3 policies on the paper's targets, after-images every {every:g} s (the ring: "
              "the training targets' disk)")
     return draw_episodes(grid, [label for _, label in FIG6_POLICIES], path, title, every), lines
@@ -501,7 +489,7 @@ def draw_figure5(path: Path, policy: str = "dts_3x3", every: float = AFTERIMAGE_
     grid = [[(ep, "top") for ep in eps], [(ep, "diagonal") for ep in eps]]
     title = f"Fig. 5: the shipped {policy} (SpikingSoft) on targets around the start, after-images every {every:g} s"
     return draw_episodes(grid, ["top view", "diagonal view"], path, title, every), \
-        [f"{policy} {_point(ep['target'])}: {outcome(ep)}" for ep in eps]
+        [f"{policy} {point_text(ep['target'])}: {outcome(ep)}" for ep in eps]
 
 
 def episodes_main(which: str, argv: list[str]) -> None:
@@ -544,12 +532,12 @@ def gif_main(argv: list[str]) -> None:
 
         torch.set_num_threads(min(2, torch.get_num_threads()))
         (ep,) = _episodes_of(args.policy, [tuple(args.target)])
-        title = f"{Path(str(args.policy)).name}, target {_point(args.target)}"
+        title = f"{Path(str(args.policy)).name}, target {point_text(args.target)}"
         out = Path(args.out)
         out.parent.mkdir(parents=True, exist_ok=True)
         path, n = write_gif(out, episode_frames(ep, args.width, args.rate, title, supersample=2),
                             fps=args.rate * args.speed)
-        print(f"{Path(str(args.policy)).name} {_point(args.target)}: {outcome(ep)}\nwrote {path} ({n} frames)")
+        print(f"{Path(str(args.policy)).name} {point_text(args.target)}: {outcome(ep)}\nwrote {path} ({n} frames)")
     except USER_ERRORS as e:
         raise SystemExit(f"error: {e}") from None
 

@@ -121,9 +121,9 @@ def check_render(render_mode: str | None, render_size: int) -> None:
         return
     if render_mode not in RENDER_MODES:
         raise ConfigError(f"render_mode={render_mode!r} is not supported; accepted: None, 'rgb_array'.")
-    if not (isinstance(render_size, int) and not isinstance(render_size, bool) and 16 <= render_size <= 4096):
-        raise ConfigError(f"render_size={render_size!r} is not valid: it must be a whole number of pixels from 16 "
-                          "to 4096.")
+    from .render import check_pixels
+
+    check_pixels(render_size, "render_size")
 
 
 def painter(task: TargetReaching, render_mode: str | None, render_size: int):

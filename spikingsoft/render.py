@@ -25,6 +25,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from .errors import ConfigError
+
 SNAKE_RADIUS = 0.25
 """The rod's radius, m (conf/snake/physics.yaml): the body is drawn this thick."""
 BACKGROUND = (0.97, 0.97, 0.95)
@@ -41,6 +43,15 @@ POSITIVE, NEGATIVE = np.array((0.84, 0.19, 0.15)), np.array((0.16, 0.35, 0.80))
 """Torque colours: +Γ red, −Γ blue, zero white."""
 GRID_SPACING = 2.0
 """m between grid lines on the ground."""
+
+
+def check_pixels(v, name: str, lo: int = 16, hi: int = 4096, even: bool = False) -> int:
+    """A picture size in pixels (render_size, pixels_size, video_size), refused in one sentence unless it is a whole
+    number from lo to hi (and even, for H.264)."""
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi or (even and v % 2):
+        raise ConfigError(f"{name}={v!r} is not valid: it must be {'an even' if even else 'a'} whole number of pixels "
+                          f"from {lo} to {hi}.")
+    return v
 
 
 # --- cameras -----------------------------------------------------------------------------------------------------

@@ -66,12 +66,12 @@ def episode_end(ep: dict) -> float:
     return min(float(ep["game_time"]), t_last) if ep.get("success") and "game_time" in ep else t_last
 
 
-def outcome_note(ep: dict, t: float) -> str | None:
-    """'touched at 18.49 s' on a successful episode's last frame, 'not reached in 50 s' on a failed one's."""
-    t_end = episode_end(ep)
-    if t < t_end - 1e-9 - 1 / 1000:
-        return None
-    return f"touched at {t_end:.2f} s" if ep["success"] else f"not reached in {t_end:.0f} s"
+def outcome_text(ep: dict) -> str:
+    """'touched at 18.49 s', 'not reached in 50 s' or 'destroyed at 3.5 s' for a traced episode."""
+    t = episode_end(ep)
+    if ep.get("destroyed"):
+        return f"destroyed at {t:.1f} s"
+    return f"touched at {t:.2f} s" if ep["success"] else f"not reached in {t:.0f} s"
 
 
 def episode_frames(ep: dict, width: int = 480, fps: float = FPS, title: str | None = None,
@@ -105,7 +105,7 @@ def episode_frames(ep: dict, width: int = 480, fps: float = FPS, title: str | No
         last = upto
         c = layer.copy()
         art.body(c, nodes)
-        art.overlay(c, time=t, title=title, note=outcome_note(ep, t) if t == times[-1] else None)
+        art.overlay(c, time=t, title=title, note=outcome_text(ep) if t == times[-1] else None)
         scene = c.to_uint8()
         yield np.concatenate((scene, torque_strip(t + columns, t_sig, torque, scale, width, strip_h, row, label)))
 
