@@ -38,9 +38,9 @@ import numpy as np
 
 from .files import put_bytes, write_atomic
 
+from .render import SNAKE_RADIUS  # the rod's radius, m: the body is drawn this thick, the target this size
+
 APP_ID = "spikingsoft"
-SNAKE_RADIUS = 0.25
-"""The rod's radius, m: the body is drawn this thick, the target this size."""
 NODE_MARKER = 0.08
 """Radius of the node markers, m (smaller than the rod, so the body stays visible)."""
 HEAD_PATH_EVERY = 0.5

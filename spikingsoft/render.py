@@ -28,7 +28,8 @@ import numpy as np
 from .errors import ConfigError
 
 SNAKE_RADIUS = 0.25
-"""The rod's radius, m (conf/snake/physics.yaml): the body is drawn this thick."""
+"""The rod's radius, m (conf/snake/physics.yaml), and the target's (env.success_radius): the body of a trace is drawn
+this thick (the envs' live frames use their snake's own radius)."""
 BACKGROUND = (0.97, 0.97, 0.95)
 GRID = (0.86, 0.86, 0.84)
 DISK = (0.62, 0.62, 0.60)
@@ -431,7 +432,8 @@ class LivePainter:
         height = width if height is None else height
         extent = scene_extent(start, disk=(cx, cy, rad), aspect=width / height)
         self.task = task
-        self.artist = Artist(top_camera(extent, width, height), disk=(cx, cy, rad), supersample=supersample)
+        self.artist = Artist(top_camera(extent, width, height), disk=(cx, cy, rad), supersample=supersample,
+                             radius=float(task.snake.cfg.radius))
         self.paths: list[list[np.ndarray]] = [[] for _ in range(task.num_envs)]
         self.scale = max(abs(v) for v in task.controller.action_bounds) if task.controller.name == "torque" else \
             float(getattr(task.controller, "c_t", 0.1))

@@ -134,3 +134,12 @@ def test_evaluate_plays_the_named_targets_and_films_them(tmp_path):
     assert bad.stderr.strip().splitlines()[-1] == (
         "error: targets=[[9,-4],[12.5]] is not valid: [12.5] is not an [x,y] pair of finite numbers; give a list "
         "of [x,y] pairs in metres, e.g. targets=[[9,-4],[12.5,5]].")
+
+
+def test_without_the_extra_videos_are_refused_in_one_sentence(monkeypatch):
+    from spikingsoft.video import ffmpeg_exe
+
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # as if not installed
+    with pytest.raises(ConfigError, match=r"^writing videos needs the video extra \(imageio-ffmpeg, which ships "
+                                          r"ffmpeg\), not installed: \.venv/bin/pip install -e '\.\[video\]'\.$"):
+        ffmpeg_exe()
