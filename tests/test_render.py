@@ -206,3 +206,20 @@ def test_figure_panels_and_the_commands_one_sentence(tmp_path):
     assert 600 < w < 800 and 650 < h < 900  # 2 x 2 panels of 3.2 x 3.35 in (+ title) at 110 dpi
     with pytest.raises(SystemExit, match=r"^error: --every 0 is not valid: it must be a positive number of "):
         main(["figure6", "--every", "0", "--out", str(tmp_path)])
+
+
+@pytest.mark.slow
+def test_figure5_command_draws_the_shipped_policy(tmp_path):
+    """The whole command on the shipped dts_3x3 (about 10 s: run by hand with -m slow)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from PIL import Image
+
+    r = subprocess.run([sys.executable, "-m", "spikingsoft.figures", "figure5", "--out", str(tmp_path)],
+                       cwd=Path(__file__).resolve().parent.parent, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.count("dts_3x3 (") == 4 and f"wrote {tmp_path / 'figure5.png'}" in r.stdout
+    with Image.open(tmp_path / "figure5.png") as im:
+        assert im.size[0] > 1200 and im.size[1] > 700  # 2 x 4 panels
