@@ -55,7 +55,11 @@ def test_episode_frames_count_size_and_the_touch():
     assert len(frames) == 11 and frames[0].shape == frame_shape(96, 3) == (126, 96, 3)  # 96 + 3·6 + 6 + 6
     assert frames[0].dtype == np.uint8 and not np.array_equal(frames[0], frames[-1])
     ep = trace(1.0, success=True) | {"game_time": 0.62}
-    assert len(list(episode_frames(ep, width=96, fps=10))) == 7  # ends at the touch: 0, 0.1, ..., 0.6 s
+    touched = list(episode_frames(ep, width=96, fps=10))
+    assert len(touched) == 7  # ends at the touch: 0, 0.1, ..., 0.6 s
+    corner = (slice(0, 12), slice(48, 96))  # the top right, where the last frame says "touched at 0.62 s"
+    assert (touched[-1][corner] != touched[-2][corner]).any() and (frames[-1][corner] != frames[-2][corner]).any()
+    assert np.array_equal(touched[-2][corner], touched[-3][corner])
 
 
 def test_write_mp4_reads_back_its_frames_and_size(tmp_path):
