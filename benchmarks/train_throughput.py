@@ -9,12 +9,18 @@ Figures, in one process:
 4. unless `--no-sb3` (or the overrides already pick `ppo=sb3`): the same for `ppo=sb3`, Stable-Baselines3's PPO
    (needs the sb3 extra), at its recipe's threads, then `default_vs_sb3: X` = (3) frames/s over (4) frames/s.
 
+5. unless `--batch 0`: a batch of `--batch` K runs of the configuration (seeds 0 .. K-1) trained together in one
+   process (`hydra/launcher=batched`'s path), and the bare env at K x num_envs snakes; then `batch_vs_single: X` =
+   the batch's training frames/s (all its runs' frames) over (3)'s, and `batch_vs_bare_env: X` = the batch's
+   training frames/s over that bare env's env steps/s.
+
 Prints each figure and the share of training wall time spent collecting and updating, and last
 `train_speedup_vs_pyelastica: X` = (3) frames/s over PyElastica env steps/s.
 
     python benchmarks/train_throughput.py [--iterations 4] [--warmup 1] [OVERRIDE ...]
     python benchmarks/train_throughput.py env.kernel=torch --no-sb3  # the per-substep torch kernel instead
     python benchmarks/train_throughput.py threads=2 --no-sb3         # the default recipe on two threads
+    python benchmarks/train_throughput.py threads=2 --no-sb3 --batch 5  # ... and five seeds as one batch
 """
 
 from __future__ import annotations
@@ -62,22 +68,27 @@ def time_env(cfg: dict, steps: int, reps: int = 3) -> float:
     return statistics.median(rates)
 
 
-def time_training(cfg: dict, warmup: int, iterations: int) -> dict:
-    """Median frames/s, collection and update seconds per iteration of the training loop, after warm-up."""
+def time_training(cfg: dict, warmup: int, iterations: int, runs: int = 0) -> dict:
+    """Median frames/s, collection and update seconds per iteration of the training loop, after warm-up; `runs`
+    > 0: a batch of that many runs (seeds 0 .. runs-1) trained together, its frames/s all its runs' frames."""
     from spikingsoft.training.run import make_trainer
 
     per_iter = cfg["num_envs"] * cfg["ppo"]["steps_per_env"]
     cfg = {**cfg, "ppo": {**cfg["ppo"], "total_frames": per_iter * (warmup + iterations),
                           "checkpoint_every": 10**9}}
     rows: list[dict] = []
+    k = max(runs, 1)
     with tempfile.TemporaryDirectory() as d:
-        trainer = make_trainer(cfg, d)
-        trainer.train(progress=False, on_iteration=lambda t, m: rows.append(dict(m)))
+        if runs:
+            trainer = make_trainer([{**cfg, "seed": s} for s in range(runs)], [Path(d) / str(s) for s in range(runs)])
+        else:
+            trainer = make_trainer(cfg, d)
+        trainer.train(progress=False, on_iteration=lambda t, m: rows.append(dict(m[0] if runs else m)))
     timed = rows[warmup:]
     collect = statistics.median(r["collect_s"] for r in timed)
     update = statistics.median(r["update_s"] for r in timed)
-    return {"frames_per_iteration": per_iter, "collect_s": collect, "update_s": update,
-            "fps": statistics.median(r["fps"] for r in timed), "kernel": trainer.task.kernel}
+    return {"frames_per_iteration": k * per_iter, "collect_s": collect, "update_s": update,
+            "fps": k * statistics.median(r["fps"] for r in timed), "kernel": trainer.task.kernel}
 
 
 def main() -> None:
@@ -87,6 +98,7 @@ def main() -> None:
     ap.add_argument("--no-sb3", action="store_true", help="do not time ppo=sb3 beside the configuration")
     ap.add_argument("--env-steps", type=int, default=8, help="timed env steps per repetition of the bare env")
     ap.add_argument("--seconds", type=float, default=2.0, help="per PyElastica timing repetition (median of 3)")
+    ap.add_argument("--batch", type=int, default=5, help="runs of the batch timed beside the single run (0: none)")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides of the training config (key=value)")
     args = ap.parse_args()
 
@@ -114,12 +126,21 @@ def main() -> None:
         sb3 = report(sb3_cfg, args, ref, f"ppo=sb3 (B={sb3_cfg['num_envs']}, threads={sb3_threads}")
         set_threads(cfg)
         print(f"default_vs_sb3: {tr['fps'] / sb3['fps']:.2f}")
+    if args.batch and cfg["ppo"].get("trainer") != "sb3":
+        K = args.batch
+        big = {**cfg, "num_envs": K * cfg["num_envs"]}
+        env_k = time_env(big, args.env_steps)
+        print(f"{'bare env, B=' + str(big['num_envs']) + ', random actions':<44} {env_k:>10.0f} env steps/s  "
+              f"{env_k / ref:6.1f}x", flush=True)
+        batch = report(cfg, args, ref, f"batch of {K} runs (B={K}x{cfg['num_envs']}, threads={threads}", runs=K)
+        print(f"batch_vs_single: {batch['fps'] / tr['fps']:.2f}")
+        print(f"batch_vs_bare_env: {batch['fps'] / env_k:.2f}")
     print(f"train_speedup_vs_pyelastica: {tr['fps'] / ref:.1f}")
 
 
-def report(cfg: dict, args, ref: float, label: str) -> dict:
-    """Time cfg's training loop and print its line and its collect/update split."""
-    tr = time_training(cfg, args.warmup, args.iterations)
+def report(cfg: dict, args, ref: float, label: str, runs: int = 0) -> dict:
+    """Time cfg's training loop (a batch of `runs` runs) and print its line and its collect/update split."""
+    tr = time_training(cfg, args.warmup, args.iterations, runs)
     total = tr["collect_s"] + tr["update_s"]
     print(f"{label + ', ' + tr['kernel'] + ' kernel)':<44} {tr['fps']:>10.0f} frames/s     {tr['fps'] / ref:6.1f}x")
     print(f"  per iteration of {tr['frames_per_iteration']} frames: collecting {tr['collect_s']:.2f} s "

@@ -167,6 +167,10 @@ class TargetReaching:
         self.step_seconds = self.substeps * dt
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(seed)
+        self.generators = [self.generator]
+        """One generator per block of snakes (`seed_blocks`): block b, snakes [b·B/K, (b+1)·B/K), draws its targets
+        (and staggered starts) from generators[b] alone, so a batch of K training runs gives each run the targets of
+        its own seed. One block by default."""
         self._inner = maybe_compiled(control_substep, enable=cfg.compile, device=self.device)
         self._kernel, self._whole = self._whole_step_loop(cfg.kernel)
         self._fused = self._whole if self._kernel == "fused" else None
@@ -265,27 +269,40 @@ class TargetReaching:
         return [1.0] * n + [-1.0] * n + list(extra), list(act)
 
     # --- episode control ---------------------------------------------------------------------------------------
-    def sample_targets(self, n: int) -> Tensor:
+    def seed_blocks(self, seeds: list[int]) -> None:
+        """Split the snakes into len(seeds) equal blocks, block b drawing from a generator seeded with seeds[b]
+        (`generators`); one seed: the whole batch from one generator, as `seed` gives it."""
+        if not seeds or self.num_envs % len(seeds):
+            raise ValueError(f"{self.num_envs} snakes do not split into {len(seeds)} equal blocks")
+        self.generators = [torch.Generator(device=self.device) for _ in seeds]
+        for g, seed in zip(self.generators, seeds):
+            g.manual_seed(int(seed))
+        self.generator = self.generators[0]
+
+    def sample_targets(self, n: int, generator: torch.Generator | None = None) -> Tensor:
         """(2, n) targets uniform over the disk (area-uniform radius), or, with `behind_share` > 0, each one with
-        that probability uniform over the disk's part at x < 0 instead (TaskConfig.behind_share)."""
-        u = torch.rand(2, n, generator=self.generator, dtype=self.dtype, device=self.device)
+        that probability uniform over the disk's part at x < 0 instead (TaskConfig.behind_share); drawn from
+        `generator` (default: the task's first)."""
+        g = self.generator if generator is None else generator
+        u = torch.rand(2, n, generator=g, dtype=self.dtype, device=self.device)
         r = self.cfg.target_radius * u[0].sqrt()
         th = 2 * math.pi * u[1]
         cx, cy = self.cfg.target_center
         targets = torch.stack((cx + r * torch.cos(th), cy + r * torch.sin(th)))
         if self.cfg.behind_share > 0:
-            u_behind = torch.rand(n, generator=self.generator, dtype=self.dtype, device=self.device)
+            u_behind = torch.rand(n, generator=g, dtype=self.dtype, device=self.device)
             behind = u_behind < self.cfg.behind_share
-            targets[:, behind] = self._sample_behind(int(behind.sum()))
+            targets[:, behind] = self._sample_behind(int(behind.sum()), generator=g)
         return targets
 
-    def _sample_behind(self, n: int, tries: int = 32) -> Tensor:
+    def _sample_behind(self, n: int, tries: int = 32, generator: torch.Generator | None = None) -> Tensor:
         """(2, n) targets uniform over the disk's part at x < 0: rejection from its bounding box, `tries` candidates a
         target (each accepted with probability >= 0.5 for any disk that reaches x < 0, so all 32 fail with
         probability < 3e-10; such a target keeps its last candidate, inside the box but perhaps outside the disk)."""
         R, (cx, cy) = self.cfg.target_radius, self.cfg.target_center
         x_lo, half = cx - R, math.sqrt(max(R * R - cx * cx, 0.0)) if cx > 0 else R
-        u = torch.rand(2, n, tries, generator=self.generator, dtype=self.dtype, device=self.device)
+        g = self.generator if generator is None else generator
+        u = torch.rand(2, n, tries, generator=g, dtype=self.dtype, device=self.device)
         x = x_lo + (min(0.0, cx + R) - x_lo) * u[0]
         y = cy + half * (2 * u[1] - 1)
         inside = (x - cx) ** 2 + (y - cy) ** 2 < R * R
@@ -309,7 +326,7 @@ class TargetReaching:
             like = torch.zeros((), dtype=self.dtype, device=self.device)
             fresh = self.controller.init_state(B, like)
             self.ctrl = tuple(torch.where(mask, a, b) for a, b in zip(fresh, self.ctrl))
-            new_t = self.sample_targets(k) if targets is None else targets.to(self.target)
+            new_t = self._block_targets(mask) if targets is None else targets.to(self.target)
             self.target = self.target.clone()
             self.target[:, mask] = new_t
             for name in ("steps", "game_time", "silence", "active", "effort", "work"):
@@ -318,8 +335,18 @@ class TargetReaching:
             self.reached = self.reached & ~mask
             self.torque = torch.where(mask, 0.0, self.torque)
             if self.cfg.stagger_start and k == B:
-                self.steps = torch.randint(0, self.max_steps, (B,), generator=self.generator, device=self.device)
+                n = B // len(self.generators)
+                self.steps = torch.cat([torch.randint(0, self.max_steps, (n,), generator=g, device=self.device)
+                                        for g in self.generators])
         return self.observation()
+
+    def _block_targets(self, mask: Tensor) -> Tensor:
+        """(2, k) targets for the k snakes where mask (B,) is True, in index order, each block's from its own
+        generator."""
+        if len(self.generators) == 1:
+            return self.sample_targets(int(mask.sum()))
+        counts = mask.reshape(len(self.generators), -1).sum(1).tolist()
+        return torch.cat([self.sample_targets(int(c), g) for c, g in zip(counts, self.generators)], 1)
 
     def step(self, action: Tensor, trace: Tensor | None = None, trace_every: int = 10,
              signal_every: int = 1) -> StepResult:

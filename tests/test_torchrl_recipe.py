@@ -302,51 +302,66 @@ def test_training_runs_physics_on_the_runs_threads_and_torch_ops_on_update_threa
 
 
 @pytest.mark.parametrize("mirror", [False, True])
-def test_compiled_gradient_step_is_the_eager_step_and_its_state_is_adams(tmp_path, mirror):
-    """`ppo.compile` runs loss, gradient, clip and Adam of two consecutive minibatches as one compiled graph
-    (sgd_step.CompiledStep). From the same networks, observation statistics and minibatches it gives the parameters,
-    Adam state and logged losses of backward + clip_grad_norm_ + torch.optim.Adam one minibatch at a time, and a
-    checkpoint of it resumes as any Adam state does (and steps on, here one minibatch per call). The mirrored
-    networks' two images are summed in another order when compiled: float32 round-off, 2e-5 after six steps."""
-    atol = 2e-5 if mirror else 1e-6
+def test_a_batchs_stacked_step_is_each_runs_own_eager_step_and_its_state_is_adams(tmp_path, mirror):
+    """`sgd_step.StackedStep` steps every run of a batch at once: vmap over the runs of loss, gradient, clip and Adam,
+    compiled with ppo.compile (two minibatches per call). Run k of a batch of two, on its own minibatches, with its own
+    observation statistics and learning rate, gets the parameters, Adam state and logged losses that backward +
+    clip_grad_norm_ + torch.optim.Adam give a single run of its seed one minibatch at a time (sgd_step.EagerStep);
+    a checkpoint of a batch's run resumes as a single run and steps on alike. The mirrored networks' two images are
+    summed in another order when compiled: float32 round-off, 2e-5 after six steps."""
+    from spikingsoft.training.sgd_step import EagerStep
+
     g = torch.Generator().manual_seed(3)
-    stats = torch.randn(200, 23, generator=g) * 3 + 1
-    batches = [(torch.randn(16, 23, generator=g) * 3 + 1, torch.randn(16, 6, generator=g),
-                torch.randn(16, generator=g) - 8, torch.randn(16, 1, generator=g) * 5,
-                torch.randn(16, 1, generator=g)) for _ in range(6)]
-    runs = {}
-    for compiled in (False, True):
-        cfg = tiny_cfg()
-        cfg["ppo"] = {**cfg["ppo"], "compile": compiled, "max_grad_norm": 0.5, "lr": 1e-2, "mirror": mirror}
-        t = Trainer(cfg, tmp_path / str(compiled))
-        t.norm.update(stats)
-        if compiled:  # two minibatches per compiled call, as the trainer calls it
-            parts = [t.sgd_step.steps(*(torch.stack(c) for c in zip(*batches[i:i + 2]))) for i in range(0, 6, 2)]
-            parts = torch.cat(parts)
-        else:
-            parts = torch.stack([t.sgd_step(*mb) for mb in batches])
-        runs[compiled] = (t, parts)
-    (eager, eager_parts), (comp, comp_parts) = runs[False], runs[True]
-    assert not torch.equal(eager.flat, Trainer(tiny_cfg(), tmp_path / "fresh").flat)  # the steps moved it
-    torch.testing.assert_close(comp.flat.detach(), eager.flat.detach(), rtol=1e-5, atol=atol)
-    torch.testing.assert_close(comp_parts, eager_parts, rtol=1e-4, atol=atol)
-    se, sc = eager.optim.state_dict()["state"][0], comp.optim.state_dict()["state"][0]
-    assert float(sc["step"]) == float(se["step"]) == len(batches)
-    for k in ("exp_avg", "exp_avg_sq"):
-        torch.testing.assert_close(sc[k], se[k], rtol=1e-4, atol=1e-5 * float(se[k].abs().max()))  # round-off
-    # the actor's own modules see the new values (the step writes into the flat parameter they are views of)
-    obs = stats[:5]
-    torch.testing.assert_close(comp.actor(observation=obs)[1], eager.actor(observation=obs)[1], rtol=1e-5, atol=atol)
-    # resume: the restored Adam state is the one the next compiled step updates
-    comp.save()
-    ck = ckpt_io.load(tmp_path / "True")
-    assert ck["config"]["ppo"]["compile"] is True
+    stats = [torch.randn(200, 23, generator=g) * 3 + 1, torch.randn(200, 23, generator=g) * 2 - 1]
+    batches = [[(torch.randn(16, 23, generator=g) * 3 + 1, torch.randn(16, 6, generator=g),
+                 torch.randn(16, generator=g) - 8, torch.randn(16, 1, generator=g) * 5,
+                 torch.randn(16, 1, generator=g)) for _ in range(6)] for _ in range(2)]
+    lrs = [1e-2, 4e-3]
+
+    def cfg(seed, compiled, dtype):
+        c = {**tiny_cfg(seed=seed), "dtype": dtype}
+        c["ppo"] = {**c["ppo"], "compile": compiled, "max_grad_norm": 0.5, "lr": lrs[seed], "mirror": mirror}
+        return c
+
+    # eager in float64: the same arithmetic to 1e-15; compiled in float32: vmapped (batched) matrix products round
+    # otherwise than one run's, and Adam's division by sqrt(v) magnifies that where v is small
+    for compiled, dtype, atol in ((False, "float64", 1e-12), (True, "float32", 5e-5)):
+        dt = getattr(torch, dtype)
+        refs = []  # each run alone, PyTorch's own arithmetic
+        for seed in (0, 1):
+            ref = Trainer(cfg(seed, False, dtype), tmp_path / f"ref{seed}{dtype}")
+            ref.norm.update(stats[seed])
+            eager = EagerStep(ref.minibatch_loss, ref.flat, ref.optim, 0.5, ref.loss_keys)
+            refs.append((ref, torch.stack([eager(*(x.to(dt) for x in mb)) for mb in batches[seed]]), eager))
+        t = Trainer([cfg(0, compiled, dtype), cfg(1, compiled, dtype)],
+                    [tmp_path / f"{compiled}0", tmp_path / f"{compiled}1"])
+        for r, st in zip(t.runs, stats):
+            r.norm.update(st)
+        calls = [tuple(torch.stack([torch.stack([batches[k][j][q] for j in (i, i + 1)]) for k in (0, 1)]).to(dt)
+                       for q in range(5)) for i in range(0, 6, 2)]
+        parts = torch.cat([t.sgd_step.steps(*c) for c in calls], 1)  # (runs, steps, logged)
+        for k, (r, (ref, ref_parts, _)) in enumerate(zip(t.runs, refs)):
+            assert not torch.equal(r.flat, Trainer(cfg(k, False, dtype), tmp_path / "fresh").flat)  # it stepped
+            torch.testing.assert_close(r.flat.detach(), ref.flat.detach(), rtol=1e-5, atol=atol)
+            torch.testing.assert_close(parts[k], ref_parts, rtol=1e-4, atol=atol)
+            se, sb = ref.optim.state_dict()["state"][0], r.optim.state_dict()["state"][0]
+            assert float(sb["step"]) == float(se["step"]) == 6
+            for key in ("exp_avg", "exp_avg_sq"):
+                torch.testing.assert_close(sb[key], se[key], rtol=1e-4, atol=1e-5 * float(se[key].abs().max()))
+            obs = stats[k][:5].to(dt)  # the run's own modules see the new values
+            torch.testing.assert_close(r.actor(observation=obs)[1], ref.actor(observation=obs)[1], rtol=1e-5,
+                                       atol=atol)
+    # resume: run 1's checkpoint continues as a single run; its restored Adam state is the one the next step updates
+    ckpt_io.save_atomic(t.state(1), tmp_path / "True1" / "checkpoint.pt")
+    ck = ckpt_io.load(tmp_path / "True1")
+    assert ck["config"]["ppo"]["compile"] is True and ck["config"]["seed"] == 1
     again = Trainer(ck["config"], tmp_path / "resumed", resume=ck)
-    torch.testing.assert_close(again.flat.detach(), comp.flat.detach(), rtol=0, atol=0)
-    again.sgd_step(*batches[0])
-    eager.sgd_step(*batches[0])
-    assert float(again.optim.state_dict()["state"][0]["step"]) == len(batches) + 1
-    torch.testing.assert_close(again.flat.detach(), eager.flat.detach(), rtol=1e-5, atol=atol)
+    torch.testing.assert_close(again.flat.detach(), t.runs[1].flat.detach(), rtol=0, atol=0)
+    again.sgd_step(*(x.unsqueeze(0) for x in batches[1][0]))
+    ref, _, eager = refs[1]
+    eager(*batches[1][0])  # the float32 reference, six steps in
+    assert float(again.optim.state_dict()["state"][0]["step"]) == 7
+    torch.testing.assert_close(again.flat.detach(), ref.flat.detach(), rtol=1e-5, atol=atol)
 
 
 def test_one_update_is_stable_baselines3s_ppo_update_on_the_same_rollout(tmp_path):

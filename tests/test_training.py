@@ -70,7 +70,7 @@ def test_kl_schedule_divides_or_multiplies_the_rate_by_1_5_within_its_bounds(tmp
                               (0.03, 1e-3, 1e-3), (0.004, 1e-3, 1.5e-3), (0.004, 3e-3, 4e-3), (0.004, 4e-3, 4e-3),
                               (0.015, 2e-3, 2e-3), (0.005, 2e-3, 2e-3), (0.0, 2e-3, 2e-3)]:
         t._set_lr(before)
-        t._adapt_lr(kl)
+        t._adapt_lr(t.runs[0], kl)
         assert lr() == pytest.approx(after), (kl, before)
 
 

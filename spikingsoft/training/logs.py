@@ -179,8 +179,11 @@ def plot_curves(run_dir: str | Path, out: str | Path | None = None) -> Path:
 
     s = read_scalars(run_dir)
     frames = dict(s.get("frames", []))
-    keys = [k for k in CURVES if k in s]
-    fig, axes = plt.subplots(1, len(keys), figsize=(4 * len(keys), 3.2), squeeze=False)
+    keys = [k for k in CURVES if s.get(k)]
+    fig, axes = plt.subplots(1, max(1, len(keys)), figsize=(4 * max(1, len(keys)), 3.2), squeeze=False)
+    if not keys:  # a run folder without logged iterations (e.g. a shipped policy's)
+        axes[0, 0].text(0.5, 0.5, "no training iterations logged", ha="center", va="center")
+        axes[0, 0].set_axis_off()
     for ax, k in zip(axes[0], keys):
         it, val = zip(*s[k])
         x = [frames.get(i, i) for i in it]

@@ -37,10 +37,11 @@ from ..settings import from_dict, share, whole_number
 from . import checkpoint as ckpt_io
 from .diverge import UpdateGuard, diverged, nonfinite_names
 from .networks import DISTRIBUTIONS, INITS, OBS_NORMS, make_actor_critic, mirror_signs
-from .flat_params import flatten_parameters
 from .reward_norm import ReturnNorm
 from .saved_runs import saved_recipe
-from .sgd_step import STEPS_PER_CALL, CompiledStep, EagerStep, MinibatchLoss
+from .blocks import StackedPolicy
+from .run_rng import RunRNG
+from .sgd_step import STEPS_PER_CALL, MinibatchLoss, StackedStep, stack_runs
 from .step_norm import NORM_KEY, StepObsNorm, prenormalised
 from .stop import StopRequest
 
@@ -197,103 +198,214 @@ def check_settings(c, whole: tuple[str, ...], positive: tuple[str, ...], nonnega
         raise ConfigError(f"ppo.hidden={list(c.hidden)} is not valid: it needs one or more layer widths >= 1.")
 
 
-class Trainer:
-    """Builds everything from a resolved config dict and trains into `run_dir`."""
+BATCH_MAY_DIFFER = ("seed", "ppo.lr")
+"""What the runs of one batch may differ in (`Trainer` with several configs): everything else is shared."""
 
-    def __init__(self, cfg: dict, run_dir: str | Path, resume: dict | None = None):
-        self.run_dir = make_folder(run_dir, parents=True)
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        out.update(_flatten(v, key + ".") if isinstance(v, dict) else {key: v})
+    return out
+
+
+def check_batch(cfgs: list[dict], run_dirs: list[Path]) -> None:
+    """Refuse, in one sentence, runs that cannot train as one batch: configs that differ in more than
+    BATCH_MAY_DIFFER, two runs into one folder, a recipe that has no batched form."""
+    first = _flatten(cfgs[0])
+    for c in cfgs[1:]:
+        other = _flatten(c)
+        diff = sorted(k for k in set(first) | set(other) if k not in BATCH_MAY_DIFFER and first.get(k) != other.get(k))
+        if diff:
+            k = diff[0]
+            raise ConfigError(f"runs of one batch differ only in {' and '.join(BATCH_MAY_DIFFER)}, but {k} is "
+                              f"{first.get(k)!r} in one and {other.get(k)!r} in another; train them as separate "
+                              "batches.")
+    if len({Path(d).resolve() for d in run_dirs}) < len(run_dirs):
+        raise ConfigError("two runs of one batch would write into one run folder; give each run its own folder.")
+    if len(cfgs) > 1 and cfgs[0].get("ppo", {}).get("obs_norm_update", "rollout") == "step":
+        raise ConfigError("ppo.obs_norm_update=step normalises observations in the env, one normaliser for every "
+                          "snake, so its runs cannot share an env; train them one by one.")
+
+
+@dataclass(eq=False)
+class Run:
+    """One training run of a batch: what it owns alone. Its parameters are row k of the batch's stacked parameters
+    (`sgd_step.stack_runs`); its snakes are block k of the batch's env (`TargetReaching.seed_blocks`)."""
+
+    cfg: dict
+    """The run's whole resolved config (as its checkpoint keeps it)."""
+    ppo: PPOConfig
+    run_dir: Path
+    seed: int
+    rng: RunRNG
+    """The run's own torch RNG: initial networks, action noise, minibatch order."""
+    actor: torch.nn.Module
+    critic: torch.nn.Module
+    norm: torch.nn.Module
+    """The observation normaliser (its statistics are in both actor and critic)."""
+    policy: torch.nn.Module
+    value: torch.nn.Module
+    loss: ClipPPOLoss
+    minibatch_loss: MinibatchLoss
+    gae: GAE
+    reward_norm: ReturnNorm | None
+    flat: torch.nn.Parameter | None = None
+    """(P,) the run's actor and critic parameters, a view of its row of the stacked parameters."""
+    optim: torch.optim.Adam | None = None
+    guard: UpdateGuard | None = None
+
+
+class Trainer:
+    """Builds everything from resolved config dicts and trains K runs into their run folders as one batch.
+
+    `cfg`, `run_dir`, `resume`: one run's (a dict, a folder, a loaded checkpoint or None), or lists of K: runs of one
+    configuration that differ only in BATCH_MAY_DIFFER (their seeds, their learning rates). The K runs share one env
+    of K x num_envs snakes (one fused physics call per env step), the collector and the stacked gradient step
+    (sgd_step.StackedStep); each has its own networks, normalisers, Adam, learning-rate schedule, targets, action
+    noise and minibatch order, and writes an ordinary run folder. A single run is K = 1 of the same code.
+
+    For a single run, `actor`, `critic`, `norm`, `loss`, `gae`, `flat`, `optim`, `reward_norm`, `cfg`, `run_dir`
+    and `ppo` are its own (run 0's in a batch: see `runs`)."""
+
+    def __init__(self, cfg: dict | list[dict], run_dir: str | Path | list, resume: dict | list | None = None):
+        cfgs = list(cfg) if isinstance(cfg, (list, tuple)) else [cfg]
+        dirs = list(run_dir) if isinstance(run_dir, (list, tuple)) else [run_dir]
+        resumes = list(resume) if isinstance(resume, (list, tuple)) else [resume] * len(cfgs)
+        if not (len(cfgs) == len(dirs) == len(resumes) >= 1):
+            raise ValueError("Trainer needs one run folder (and one checkpoint or None) per config")
+        check_batch(cfgs, dirs)
+        self.K = len(cfgs)
+        """Runs trained together."""
+        self.run_dirs = [make_folder(d, parents=True) for d in dirs]
         self.stopped_by: int | None = None
         """The signal that stopped the last train() call before total_frames (SIGTERM, SIGINT), else None."""
-        self.ppo = PPOConfig.from_dict(cfg.get("ppo", {}), checkpoint=resume is not None)
-        # the checkpoint keeps every setting, so a resume or an evaluation rebuilds this recipe whatever the defaults
+        ppos = [PPOConfig.from_dict(c.get("ppo", {}), checkpoint=r is not None) for c, r in zip(cfgs, resumes)]
+        # each checkpoint keeps every setting, so a resume or an evaluation rebuilds its recipe whatever the defaults
         # of the day
-        self.cfg = {**cfg, "ppo": {k: list(v) if isinstance(v, tuple) else v
-                                   for k, v in dataclasses.asdict(self.ppo).items()}}
-        seed = whole_number(cfg.get("seed", 0), "seed")
-        self._check_memory(cfg)
-        torch.manual_seed(seed)
-        self.task = build_task(cfg, time_limit=self.ppo.time_limit, end_at_touch=self.ppo.end_at_touch,
-                               stagger_start=self.ppo.stagger_start, behind_share=self.ppo.behind_share)
+        cfgs = [{**c, "ppo": {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(p).items()}}
+                for c, p in zip(cfgs, ppos)]
+        seeds = [whole_number(c.get("seed", 0), "seed") for c in cfgs]
+        self.ppo = ppos[0]
+        """The settings the runs share (each run's own, with its learning rate: runs[k].ppo)."""
+        envs = whole_number(cfgs[0].get("num_envs", 16), "num_envs", 1)
+        self._check_memory(cfgs[0], self.K)
+        torch.manual_seed(seeds[0])  # nothing should draw from the global RNG outside a run's own (run_rng)
+        p = self.ppo
+        self.task = build_task({**cfgs[0], "num_envs": self.K * envs}, time_limit=p.time_limit,
+                               end_at_touch=p.end_at_touch, stagger_start=p.stagger_start,
+                               behind_share=p.behind_share)
+        self.task.seed_blocks(seeds)
         self.env = TransformedEnv(SnakeEnv(self.task), RewardSum())
-        self.env.set_seed(seed)
-        lo, hi = self.task.controller.action_bounds
-        self.actor, self.critic, self.norm = make_actor_critic(
-            self.task.obs_dim, self.task.action_dim, lo, hi, list(self.ppo.hidden), self.task.dtype, self.task.device,
-            obs_norm=self.ppo.obs_norm, distribution=self.ppo.distribution, init=self.ppo.init,
-            log_std_init=self.ppo.log_std_init, mirror=self._mirror(),
-        )
-        if self.ppo.obs_norm_update == "step":  # collect, GAE and train on the observations normalised at each step
-            self.env.append_transform(StepObsNorm(self.norm))
-            self.policy, self.value = prenormalised(self.actor, self.critic)
-            self.loss_keys = (NORM_KEY, *LOSS_KEYS[1:])
-        else:  # the normaliser inside the policy, frozen between updates
-            self.policy, self.value = self.actor, self.critic
-            self.loss_keys = LOSS_KEYS
-        """loss_keys: what the loss reads from a minibatch, in the order `sgd_step` takes it."""
-        self.loss = ClipPPOLoss(
-            self.policy, self.value, clip_epsilon=self.ppo.clip_epsilon, entropy_bonus=self.ppo.entropy_coeff > 0,
-            entropy_coeff=self.ppo.entropy_coeff, critic_coeff=self.ppo.critic_coeff,
-            loss_critic_type=self.ppo.loss_critic_type, normalize_advantage=self.ppo.normalize_advantage,
-            functional=False,  # the modules' own parameters: the same gradients, without rebuilding parameter
-        )  # TensorDicts on every call (a compiled minibatch step took 1.8x as long with them)
-        self.gae = GAE(gamma=self.ppo.gamma, lmbda=self.ppo.lmbda, value_network=self.value, average_gae=False)
-        self.flat = flatten_parameters(list(self.loss.parameters()))
-        self.optim = torch.optim.Adam([self.flat], lr=self.ppo.lr, eps=self.ppo.adam_eps, fused=True)
-        self.reward_norm = (ReturnNorm(self.task.num_envs, self.ppo.gamma, clip=self.ppo.clip_reward).to(self.task.device)
-                            if self.ppo.reward_norm == "return" else None)
-        ent = ("loss_entropy", "entropy") if self.ppo.entropy_coeff > 0 else ()
+        self.num_envs = envs
+        """Snakes per run."""
+        ent = ("loss_entropy", "entropy") if p.entropy_coeff > 0 else ()
         self.logged_keys = ("loss_objective", "loss_critic", *ent, "clip_fraction", "kl_approx")
         """What `minibatch_loss` returns in its second output, in order (kl_approx last)."""
-        self.minibatch_loss = MinibatchLoss(self.loss, self.logged_keys)
-        step = CompiledStep if self.ppo.compile else EagerStep
-        self.sgd_step = step(self.minibatch_loss, self.flat, self.optim, self.ppo.max_grad_norm, self.loss_keys)
-        """One gradient step on a minibatch given as tensors in `loss_keys` order -> the logged loss outputs."""
-        self.guard = UpdateGuard(self.flat, self.optim)
-        """The parameter and Adam state from before each update, put back when the update turns non-finite."""
+        self.loss_keys = (NORM_KEY, *LOSS_KEYS[1:]) if p.obs_norm_update == "step" else LOSS_KEYS
+        """What the loss reads from a minibatch, in the order `sgd_step` takes it."""
+        self.runs = [self._make_run(c, pp, d, s) for c, pp, d, s in zip(cfgs, ppos, self.run_dirs, seeds)]
+        if p.obs_norm_update == "step":  # collect, GAE and train on the observations normalised at each step
+            self.env.append_transform(StepObsNorm(self.runs[0].norm))
+        self.theta, flats = stack_runs([r.minibatch_loss for r in self.runs])
+        """(K, P): every run's parameters, row k run k's."""
+        for r, flat in zip(self.runs, flats):
+            r.flat = flat
+            r.optim = torch.optim.Adam([flat], lr=r.ppo.lr, eps=p.adam_eps, fused=True)
+            r.guard = UpdateGuard(flat, r.optim)
+        self.sgd_step = StackedStep([r.minibatch_loss for r in self.runs], self.theta, flats,
+                                    [r.optim for r in self.runs], p.max_grad_norm, self.loss_keys, compile=p.compile)
+        """One gradient step of every run on its own minibatch, (K, batch, ...) tensors in `loss_keys` order -> the
+        logged loss outputs (K, n)."""
+        self.policy = StackedPolicy([r.policy for r in self.runs], [r.rng for r in self.runs])
+        """The collector's policy: run k's actor on block k of the snakes, with run k's noise."""
         self.iteration, self.frames = 0, 0
-        if resume is not None:
-            self._restore(resume)
-        self.frames_per_batch = self.task.num_envs * self.ppo.steps_per_env
+        """Iterations and frames of each run (the runs of a batch advance together)."""
+        if resumes[0] is not None:
+            self._restore(resumes)
+        self.frames_per_batch = envs * p.steps_per_env
+        """Frames one iteration adds to each run (the collector gathers K times as many)."""
 
-    def _mirror(self) -> tuple[list[float], list[float]] | None:
+    def _make_run(self, cfg: dict, ppo: PPOConfig, run_dir: Path, seed: int) -> Run:
+        """A run's networks (drawn from its own RNG), loss, GAE and reward normaliser."""
+        rng = RunRNG(seed, self.task.device)
+        lo, hi = self.task.controller.action_bounds
+        with rng:
+            actor, critic, norm = make_actor_critic(
+                self.task.obs_dim, self.task.action_dim, lo, hi, list(ppo.hidden), self.task.dtype, self.task.device,
+                obs_norm=ppo.obs_norm, distribution=ppo.distribution, init=ppo.init, log_std_init=ppo.log_std_init,
+                mirror=self._mirror(ppo))
+        policy, value = prenormalised(actor, critic) if ppo.obs_norm_update == "step" else (actor, critic)
+        loss = ClipPPOLoss(
+            policy, value, clip_epsilon=ppo.clip_epsilon, entropy_bonus=ppo.entropy_coeff > 0,
+            entropy_coeff=ppo.entropy_coeff, critic_coeff=ppo.critic_coeff, loss_critic_type=ppo.loss_critic_type,
+            normalize_advantage=ppo.normalize_advantage, reduction="none",  # averaged in MinibatchLoss (vmap)
+            functional=False,  # the modules' own parameters: the same gradients, without rebuilding parameter
+        )  # TensorDicts on every call (a compiled minibatch step took 1.8x as long with them)
+        gae = GAE(gamma=ppo.gamma, lmbda=ppo.lmbda, value_network=value, average_gae=False)
+        reward_norm = (ReturnNorm(self.num_envs, ppo.gamma, clip=ppo.clip_reward).to(self.task.device)
+                       if ppo.reward_norm == "return" else None)
+        return Run(cfg=cfg, ppo=ppo, run_dir=run_dir, seed=seed, rng=rng, actor=actor, critic=critic, norm=norm,
+                   policy=policy, value=value, loss=loss, minibatch_loss=MinibatchLoss(loss, self.logged_keys),
+                   gae=gae, reward_norm=reward_norm)
+
+    # a single run's pieces (run 0's in a batch)
+    actor = property(lambda self: self.runs[0].actor)
+    critic = property(lambda self: self.runs[0].critic)
+    norm = property(lambda self: self.runs[0].norm)
+    loss = property(lambda self: self.runs[0].loss)
+    minibatch_loss = property(lambda self: self.runs[0].minibatch_loss)
+    gae = property(lambda self: self.runs[0].gae)
+    flat = property(lambda self: self.runs[0].flat)
+    optim = property(lambda self: self.runs[0].optim)
+    reward_norm = property(lambda self: self.runs[0].reward_norm)
+    cfg = property(lambda self: self.runs[0].cfg)
+    run_dir = property(lambda self: self.runs[0].run_dir)
+
+    def _mirror(self, ppo: PPOConfig) -> tuple[list[float], list[float]] | None:
         """The task's mirror signs for ppo.mirror (None when off, or for a task without the symmetry: logged)."""
-        signs = mirror_signs(self.task, self.ppo.mirror)
-        if self.ppo.mirror and signs is None:
+        signs = mirror_signs(self.task, ppo.mirror)
+        if ppo.mirror and signs is None:
             log.info("ppo.mirror: the %s controller has no mirror symmetry; its actor and critic are plain MLPs",
                      self.task.controller.name)
         return signs
 
-    def _check_memory(self, cfg: dict) -> None:
+    def _check_memory(self, cfg: dict, runs: int = 1) -> None:
         """Refuse a rollout that cannot fit in memory, before anything is allocated."""
         snake = snake_config(cfg)
-        envs = whole_number(cfg.get("num_envs", 16), "num_envs", 1)
+        envs = runs * whole_number(cfg.get("num_envs", 16), "num_envs", 1)
         frames = envs * self.ppo.steps_per_env
         # one frame as the collector stores it (observation, readouts, their next-step copies, action and its
         # distribution), the flat copy the update shuffles (and its shuffled copy) and the GAE temporaries: float32
         # words, rounded up
         words = 4 * (2 * (snake.n_elements + 1) + 3 * (snake.n_elements + 1) + 8 * snake.segments + 16)
-        check_memory(frames * words * 4 * 2, f"num_envs={envs} with ppo.steps_per_env={self.ppo.steps_per_env} "
-                     f"({frames} frames per rollout)", "use fewer envs or a shorter rollout")
+        what = f"{runs} runs of " if runs > 1 else ""
+        check_memory(frames * words * 4 * 2, f"{what}num_envs={envs // runs} with ppo.steps_per_env="
+                     f"{self.ppo.steps_per_env} ({frames} frames per rollout)", "use fewer envs or a shorter rollout")
 
     # --- checkpoints ---------------------------------------------------------------------------------------------
-    def state(self) -> dict:
+    def state(self, k: int = 0) -> dict:
+        """Run k's checkpoint: its own networks, Adam state, reward normaliser and RNG states (copies: a run's
+        tensors are views of the batch's stacked ones)."""
+        r = self.runs[k]
         return {
             "format": 1,
-            "identity": {**ckpt_io.identity(self.cfg), "obs_dim": self.task.obs_dim,
+            "identity": {**ckpt_io.identity(r.cfg), "obs_dim": self.task.obs_dim,
                          "action_dim": self.task.action_dim},
-            "config": self.cfg,
+            "config": r.cfg,
             "iteration": self.iteration,
             "frames": self.frames,
-            "actor": self.actor.state_dict(),
-            "critic": self.critic.state_dict(),
-            "optimizer": self.optim.state_dict(),
-            **({"reward_norm": self.reward_norm.state_dict()} if self.reward_norm is not None else {}),
-            "rng": {"torch": torch.get_rng_state(), "task": self.task.generator.get_state()},
+            "actor": _copies(r.actor.state_dict()),
+            "critic": _copies(r.critic.state_dict()),
+            "optimizer": _copies(r.optim.state_dict()),
+            **({"reward_norm": _copies(r.reward_norm.state_dict())} if r.reward_norm is not None else {}),
+            "rng": {"torch": r.rng.get_state().clone(), "task": self.task.generators[k].get_state()},
         }
 
     def checkpoint_bytes(self) -> int:
-        """The size of one checkpoint of this run, bytes (serialised in memory; before the first update, with room
-        for Adam's two moments, which it does not hold yet)."""
+        """The size of one run's checkpoint, bytes (serialised in memory; before the first update, with room for
+        Adam's two moments, which it does not hold yet)."""
         import io
 
         buf = io.BytesIO()
@@ -301,50 +413,61 @@ class Trainer:
         moments = 0 if self.optim.state else 2 * self.flat.numel() * self.flat.element_size()
         return buf.tell() + moments
 
-    def save(self) -> Path:
-        return ckpt_io.save_atomic(self._finite_state(), self.run_dir / ckpt_io.FILENAME)
+    def save(self) -> list[Path]:
+        """Every run's checkpoint.pt (all checked finite first: a diverged run overwrites none)."""
+        states = [self._finite_state(k) for k in range(self.K)]
+        return [ckpt_io.save_atomic(s, r.run_dir / ckpt_io.FILENAME) for s, r in zip(states, self.runs)]
 
-    def _finite_state(self) -> dict:
-        """`state()`, refused (TrainingDiverged) when the parameters or normaliser statistics are not finite: a
+    def _finite_state(self, k: int) -> dict:
+        """`state(k)`, refused (TrainingDiverged) when run k's parameters or normaliser statistics are not finite: a
         diverged state never overwrites a checkpoint."""
-        bad = nonfinite_names({"parameters": self.flat.detach(),
-                               **{f"normaliser {k}": v for k, v in self.norm.state_dict().items()
+        r = self.runs[k]
+        bad = nonfinite_names({"parameters": r.flat.detach(),
+                               **{f"normaliser {n}": v for n, v in r.norm.state_dict().items()
                                   if torch.is_tensor(v) and v.is_floating_point()}})
         if bad:
-            raise diverged(self.run_dir, self.iteration, self.frames, f"the {', '.join(bad)}", self.ppo.lr)
-        return self.state()
+            raise diverged(r.run_dir, self.iteration, self.frames, f"the {', '.join(bad)}", r.ppo.lr)
+        return self.state(k)
 
     def _snapshot(self, frames_before: int) -> None:
-        """Keep snapshots/checkpoint_<frames>.pt for each ppo.snapshots mark this iteration passed."""
+        """Keep snapshots/checkpoint_<frames>.pt in every run for each ppo.snapshots mark this iteration passed."""
         for mark in self.ppo.snapshots:
             if frames_before < mark <= self.frames:
-                folder = make_folder(self.run_dir / "snapshots")
-                ckpt_io.save_atomic(self._finite_state(), folder / f"checkpoint_{self.frames}.pt")
+                for k, r in enumerate(self.runs):
+                    folder = make_folder(r.run_dir / "snapshots")
+                    ckpt_io.save_atomic(self._finite_state(k), folder / f"checkpoint_{self.frames}.pt")
 
-    def _restore(self, ck: dict) -> None:
-        self.actor.load_state_dict(ck["actor"])
-        self.critic.load_state_dict(ck["critic"])
-        self.optim.load_state_dict(flat_adam_state(ck["optimizer"]))
-        if float(ck["config"]["ppo"].get("lr", self.ppo.lr)) != self.ppo.lr:  # resume=RUN ppo.lr=...: from now on
-            self._set_lr(self.ppo.lr)
-        if self.reward_norm is not None:
-            self.reward_norm.load_state_dict(ck["reward_norm"])
-            self.reward_norm.returns.zero_()  # the snakes restart fresh episodes
-        torch.set_rng_state(ck["rng"]["torch"])
-        self.task.generator.set_state(ck["rng"]["task"])
-        self.iteration, self.frames = int(ck["iteration"]), int(ck["frames"])
+    def _restore(self, cks: list[dict]) -> None:
+        at = {(int(ck["iteration"]), int(ck["frames"])) for ck in cks}
+        if len(at) > 1:
+            raise ConfigError(f"the runs of a batch continue together from one iteration, but their checkpoints are "
+                              f"at {', '.join(f'{f} frames' for _, f in sorted(at))}; resume them one by one.")
+        for k, (r, ck) in enumerate(zip(self.runs, cks)):
+            r.actor.load_state_dict(ck["actor"])
+            r.critic.load_state_dict(ck["critic"])
+            r.optim.load_state_dict(flat_adam_state(ck["optimizer"]))
+            if float(ck["config"]["ppo"].get("lr", r.ppo.lr)) != r.ppo.lr:  # resume=RUN ppo.lr=...: from now on
+                _set_lr(r.optim, r.ppo.lr)
+            if r.reward_norm is not None:
+                r.reward_norm.load_state_dict(ck["reward_norm"])
+                r.reward_norm.returns.zero_()  # the snakes restart fresh episodes
+            r.rng.set_state(ck["rng"]["torch"])
+            self.task.generators[k].set_state(ck["rng"]["task"])
+        self.sgd_step.bind()
+        self.iteration, self.frames = at.pop()
 
     # --- training ----------------------------------------------------------------------------------------------
-    def train(self, progress: bool = True, on_iteration=None, stop_at: int | None = None) -> dict:
+    def train(self, progress: bool = True, on_iteration=None, stop_at: int | None = None):
         """Train until total_frames (or the first iteration at or past `stop_at` frames, the learning-rate schedule
         still counting to total_frames, so that a resume continues the same run), or until a stop signal ends the
-        iteration in progress (`stopped_by`; see `stop.StopRequest`), with a checkpoint either way; returns the last
-        iteration's metrics."""
+        iteration in progress (`stopped_by`; see `stop.StopRequest`), with a checkpoint of every run either way.
+        Returns the last iteration's metrics: a single run's dict, or a batch's list of one dict per run (what
+        `on_iteration(trainer, metrics)` is given after each iteration too)."""
         end = self.ppo.total_frames if stop_at is None else min(stop_at, self.ppo.total_frames)
         remaining = end - self.frames
         if remaining <= 0:
             log.info("nothing to do: %d frames already trained", self.frames)
-            return {}
+            return {} if self.K == 1 else [{} for _ in self.runs]
         threads = torch.get_num_threads()
         if self.task.kernel == "fused":  # the physics on the run's threads, torch's small ops on update_threads
             self.task.loop_threads = threads  # (the torch kernel's physics is torch's own ops: it keeps them all)
@@ -355,28 +478,30 @@ class Trainer:
             torch.set_num_threads(threads)
             self.task.loop_threads = None
 
-    def _train(self, progress: bool, on_iteration, remaining: int) -> dict:
+    def _train(self, progress: bool, on_iteration, remaining: int):
         from .logs import RunLogger
 
-        logger = RunLogger(self.run_dir, first_iteration=self.iteration)
-        collector = Collector(self.env, self.policy, frames_per_batch=self.frames_per_batch,
-                              total_frames=-(-remaining // self.frames_per_batch) * self.frames_per_batch,
+        loggers = [RunLogger(r.run_dir, first_iteration=self.iteration) for r in self.runs]
+        per_iteration = self.K * self.frames_per_batch
+        collector = Collector(self.env, self.policy, frames_per_batch=per_iteration,
+                              total_frames=-(-remaining // self.frames_per_batch) * per_iteration,
                               auto_register_policy_transforms=False)
         bar = _progress(self.ppo.total_frames, self.frames, progress)
         try:
             with StopRequest() as stop:
-                metrics = self._iterate(collector, logger, bar, on_iteration, stop)
+                metrics = self._iterate(collector, loggers, bar, on_iteration, stop)
             self.stopped_by = stop.signum
             self.save()
         finally:  # a failed write (files.WriteError) ends the run here too
             collector.shutdown()
             bar.close()
-            logger.close()
-        return metrics
+            for logger in loggers:
+                logger.close()
+        return metrics[0] if self.K == 1 else metrics
 
-    def _iterate(self, collector, logger, bar, on_iteration, stop: StopRequest) -> dict:
+    def _iterate(self, collector, loggers, bar, on_iteration, stop: StopRequest) -> list[dict]:
         """Collect and update until the collector's frames are done or a stop is requested; the last metrics."""
-        metrics: dict = {}
+        metrics: list[dict] = [{} for _ in self.runs]
         t_collect = time.perf_counter()
         for data in collector:
             collect_s = time.perf_counter() - t_collect
@@ -384,100 +509,147 @@ class Trainer:
             metrics = self._update(data)
             update_s = time.perf_counter() - t0
             self.iteration += 1
-            self.frames += data.numel()
-            metrics.update(frames=self.frames, fps=data.numel() / (collect_s + update_s),
-                           collect_s=collect_s, update_s=update_s)
-            logger.log(self.iteration, metrics)
+            self.frames += self.frames_per_batch
+            for m, logger in zip(metrics, loggers):
+                m.update(frames=self.frames, fps=self.frames_per_batch / (collect_s + update_s), collect_s=collect_s,
+                         update_s=update_s)
+                logger.log(self.iteration, m)
             if self.iteration % self.ppo.checkpoint_every == 0 or self.frames >= self.ppo.total_frames:
                 self.save()
-            self._snapshot(self.frames - data.numel())
-            bar.update(data.numel())
-            bar.set_postfix(reward=f"{metrics['episode_reward']:.0f}", success=f"{metrics['success_rate']:.0%}",
-                            destroyed=f"{metrics['destruction_rate']:.0%}", fps=f"{metrics['fps']:.0f}")
+            self._snapshot(self.frames - self.frames_per_batch)
+            bar.update(self.frames_per_batch)
+            mean = lambda key: sum(m[key] for m in metrics) / len(metrics)
+            bar.set_postfix(reward=f"{mean('episode_reward'):.0f}", success=f"{mean('success_rate'):.0%}",
+                            destroyed=f"{mean('destruction_rate'):.0%}",
+                            fps=f"{self.K * metrics[0]['fps']:.0f}")
             if on_iteration is not None:
-                on_iteration(self, metrics)
+                on_iteration(self, metrics[0] if self.K == 1 else metrics)
             if stop.requested:
                 break
             collector.update_policy_weights_()
             t_collect = time.perf_counter()
         return metrics
 
-    def _update(self, data: TensorDict) -> dict:
+    def _update(self, data: TensorDict) -> list[dict]:
+        """One PPO update of every run on its block of the rollout `data` (K·num_envs, steps_per_env); each run's
+        metrics."""
+        n, K = self.num_envs, self.K
+        blocks = [data[k * n:(k + 1) * n] for k in range(K)] if K > 1 else [data]
+        stats = [_rollout_stats(b) for b in blocks]
         nxt = data["next"]
-        done = nxt["done"].squeeze(-1)
-        episodes = int(done.sum())
-        ep_reward = nxt["episode_reward"].squeeze(-1)[done]
-        stats = {
-            "episodes": episodes,
-            "episode_reward": ep_reward.mean().item() if episodes else float("nan"),
-            "success_rate": nxt["reached"].squeeze(-1)[done].float().mean().item() if episodes else float("nan"),
-            "destruction_rate": nxt["destroyed"].squeeze(-1)[done].float().mean().item() if episodes else float("nan"),
-            "step_reward": nxt["reward"].mean().item(),
-            "silence_rate": nxt["silence"].mean().item(),
-        }
-        train = data.exclude("episode_reward", ("next", "episode_reward"))
         bad = nonfinite_names({"rewards": nxt["reward"], "observations": data["observation"]})
         if bad:  # before the normalisers learn from them
-            self._diverged(data, f"the rollout's {' and '.join(bad)}")
-        if self.reward_norm is not None:  # data is (num_envs, steps_per_env): time along dim 1
-            scaled = self.reward_norm(nxt["reward"].squeeze(-1), done,
-                                      per_step=self.ppo.reward_norm_update == "step").unsqueeze(-1)
-            stats["reward_scale"] = 1.0 / self.reward_norm.scale
-        else:
-            scaled = nxt["reward"] * self.ppo.reward_scale
-        train.set(("next", "reward"), scaled)
-        with torch.no_grad():
-            self.gae(train)
-        flat = train.select(*self.loss_keys).reshape(-1)  # only what the loss reads: shuffling stays cheap
-        columns = tuple(flat.get(k) for k in self.loss_keys)
-        mb_size = min(self.ppo.minibatch_size, flat.numel())
-        if self.ppo.lr_schedule == "linear":  # SB3's progress_remaining, counted after this rollout
-            frames = self.frames + data.numel()
-            self._set_lr(max(self.ppo.lr_min, self.ppo.lr * (1.0 - frames / self.ppo.total_frames)))
+            k = next(k for k, b in enumerate(blocks) if nonfinite_names({"r": b["next", "reward"],
+                                                                        "o": b["observation"]}))
+            self._diverged(k, f"the rollout's {' and '.join(bad)}")
+        frames = self.frames + self.frames_per_batch
+        columns = []
+        for k, (r, b, st) in enumerate(zip(self.runs, blocks, stats)):
+            train = b.exclude("episode_reward", ("next", "episode_reward"))
+            reward, done = b["next", "reward"], b["next", "done"].squeeze(-1)
+            if r.reward_norm is not None:  # a block is (num_envs, steps_per_env): time along dim 1
+                scaled = r.reward_norm(reward.squeeze(-1), done,
+                                       per_step=r.ppo.reward_norm_update == "step").unsqueeze(-1)
+                st["reward_scale"] = 1.0 / r.reward_norm.scale
+            else:
+                scaled = reward * r.ppo.reward_scale
+            train.set(("next", "reward"), scaled)
+            with torch.no_grad():
+                r.gae(train)
+            flat = train.select(*self.loss_keys).reshape(-1)  # only what the loss reads: shuffling stays cheap
+            columns.append(tuple(flat.get(key) for key in self.loss_keys))
+            if r.ppo.lr_schedule == "linear":  # SB3's progress_remaining, counted after this rollout
+                _set_lr(r.optim, max(r.ppo.lr_min, r.ppo.lr * (1.0 - frames / r.ppo.total_frames)))
+            r.guard.snapshot()
+        columns = tuple(torch.stack(c) for c in zip(*columns))  # each (K, frames, ...)
+        N = columns[0].shape[1]
+        mb_size = min(self.ppo.minibatch_size, N)
+        n_mb = N // mb_size
+        kl = self.ppo.lr_schedule == "kl"
+        per_call = 1 if kl else STEPS_PER_CALL  # kl: the lr adapts after every step
         logged: list[torch.Tensor] = []
-        self.guard.snapshot()
-        n_mb = flat.numel() // mb_size
-        per_call = 1 if self.ppo.lr_schedule == "kl" else STEPS_PER_CALL  # kl: the lr adapts after every step
-        for _ in range(self.ppo.epochs):  # each epoch: every frame once, in a new random order (the last
-            order = torch.randperm(flat.numel(), device=flat.device)  # partial minibatch dropped)
-            shuffled = tuple(c[order[:n_mb * mb_size]] for c in columns)
+        for _ in range(self.ppo.epochs):  # each epoch: every frame once, in a new random order per run (the last
+            orders = []  # partial minibatch dropped)
+            for r in self.runs:
+                with r.rng:
+                    orders.append(torch.randperm(N, device=columns[0].device)[:n_mb * mb_size])
+            order = torch.stack(orders)
+            rows = torch.arange(K, device=order.device)[:, None]
+            shuffled = tuple(c[rows, order] for c in columns)
             for i in range(0, n_mb, per_call):  # minibatches i .. i+k-1, one after the other, in one call
                 k = min(per_call, n_mb - i)
-                parts = self.sgd_step.steps(*(c[i * mb_size:(i + k) * mb_size].unflatten(0, (k, mb_size))
+                parts = self.sgd_step.steps(*(c[:, i * mb_size:(i + k) * mb_size].unflatten(1, (k, mb_size))
                                               for c in shuffled))
                 logged.append(parts)
-                if self.ppo.lr_schedule == "kl":
-                    self._adapt_lr(parts[-1, -1].item())
-        losses = torch.cat(logged)
-        what = self.guard.check(losses, self.logged_keys)
-        if what is not None:  # the parameters and Adam's state are back as they were before this update
-            self._diverged(data, what)
-        if self.ppo.obs_norm_update == "rollout":
-            self.norm.update(data["observation"])
-        means = losses.mean(0).tolist()
-        stats.update(zip(self.logged_keys, means))
-        if self.ppo.distribution == "gaussian":
-            stats["std"] = self.actor.module[0].module[-1].state_independent_scale.exp().mean().item()
-        stats["lr"] = self.optim.param_groups[0]["lr"]
+                if kl:
+                    for r, v in zip(self.runs, parts[:, -1, -1].tolist()):
+                        self._adapt_lr(r, v)
+        losses = torch.cat(logged, 1)  # (K, gradient steps, logged outputs)
+        for k, r in enumerate(self.runs):
+            what = r.guard.check(losses[k], self.logged_keys)
+            if what is not None:  # its parameters and Adam's state are back as they were before this update
+                self._diverged(k, what)
+        means = losses.mean(1).tolist()
+        for r, b, st, mean in zip(self.runs, blocks, stats, means):
+            if r.ppo.obs_norm_update == "rollout":
+                r.norm.update(b["observation"])
+            st.update(zip(self.logged_keys, mean))
+            if r.ppo.distribution == "gaussian":
+                st["std"] = r.actor.module[0].module[-1].state_independent_scale.exp().mean().item()
+            st["lr"] = r.optim.param_groups[0]["lr"]
         return stats
 
-    def _diverged(self, data: TensorDict, what: str) -> None:
-        """End the run: `what` became non-finite in the iteration collected as `data` (not counted, not saved)."""
-        raise diverged(self.run_dir, self.iteration + 1, self.frames + data.numel(), what,
-                       self.optim.param_groups[0]["lr"] if self.ppo.lr_schedule == "kl" else self.ppo.lr)
+    def _diverged(self, k: int, what: str) -> None:
+        """End the batch: `what` became non-finite in run k's update of this iteration (not counted, not saved)."""
+        r = self.runs[k]
+        lr = r.optim.param_groups[0]["lr"] if r.ppo.lr_schedule == "kl" else r.ppo.lr
+        raise diverged(r.run_dir, self.iteration + 1, self.frames + self.frames_per_batch, what, lr)
 
-    def _adapt_lr(self, kl: float) -> None:
-        """rsl_rl's adaptive learning rate from the approximate KL of the last minibatch (PPOConfig.lr_schedule)."""
-        lr = self.optim.param_groups[0]["lr"]
-        if kl > 2.0 * self.ppo.desired_kl:
-            lr = max(self.ppo.lr_min, lr / 1.5)
-        elif 0.0 < kl < 0.5 * self.ppo.desired_kl:
-            lr = min(self.ppo.lr_max, lr * 1.5)
-        self._set_lr(lr)
+    def _adapt_lr(self, r: Run, kl: float) -> None:
+        """rsl_rl's adaptive learning rate from the approximate KL of run r's last minibatch (PPOConfig.lr_schedule)."""
+        lr = r.optim.param_groups[0]["lr"]
+        if kl > 2.0 * r.ppo.desired_kl:
+            lr = max(r.ppo.lr_min, lr / 1.5)
+        elif 0.0 < kl < 0.5 * r.ppo.desired_kl:
+            lr = min(r.ppo.lr_max, lr * 1.5)
+        _set_lr(r.optim, lr)
 
     def _set_lr(self, lr: float) -> None:
-        for group in self.optim.param_groups:
-            group["lr"] = lr
+        """A single run's learning rate (run 0's)."""
+        _set_lr(self.optim, lr)
+
+
+def _set_lr(optim: torch.optim.Optimizer, lr: float) -> None:
+    for group in optim.param_groups:
+        group["lr"] = lr
+
+
+def _copies(tree):
+    """A state_dict with every tensor copied (a view of a stacked tensor would save the whole stack)."""
+    if torch.is_tensor(tree):
+        return tree.clone()
+    if isinstance(tree, dict):
+        return type(tree)((k, _copies(v)) for k, v in tree.items())
+    if isinstance(tree, list):
+        return [_copies(v) for v in tree]
+    return tree
+
+
+def _rollout_stats(block: TensorDict) -> dict:
+    """A run's rollout metrics from its block (num_envs, steps): episodes ended, their reward, success and
+    destruction rates, the mean step reward and silence."""
+    nxt = block["next"]
+    done = nxt["done"].squeeze(-1)
+    episodes = int(done.sum())
+    nan = float("nan")
+    return {
+        "episodes": episodes,
+        "episode_reward": nxt["episode_reward"].squeeze(-1)[done].mean().item() if episodes else nan,
+        "success_rate": nxt["reached"].squeeze(-1)[done].float().mean().item() if episodes else nan,
+        "destruction_rate": nxt["destroyed"].squeeze(-1)[done].float().mean().item() if episodes else nan,
+        "step_reward": nxt["reward"].mean().item(),
+        "silence_rate": nxt["silence"].mean().item(),
+    }
 
 
 def flat_adam_state(state: dict) -> dict:

@@ -1,22 +1,24 @@
-"""PPO gradient steps on minibatches: TorchRL's ClipPPOLoss, its gradient, the global-norm clip and Adam.
+"""PPO gradient steps on minibatches: TorchRL's ClipPPOLoss, its gradient, the global-norm clip and Adam, for K
+training runs at once.
 
-Two implementations of the same arithmetic, chosen by `ppo.compile`:
+- `StackedStep` (what the trainer runs): the K runs' parameters are the rows of one (K, P) tensor (`stack_runs`),
+  and one call makes a gradient step of every run on its own minibatch: `torch.func.vmap` over the runs of the
+  gradient (`torch.func.grad` over `torch.func.functional_call` of run 0's ClipPPOLoss module, with each run's own
+  parameters and buffers: its observation statistics, its clip range), each run's own global-norm clip (its own
+  gradient norm) and torch's Adam update written out, on each run's own moments and learning rate. Nothing is
+  shared between runs but the arithmetic; a single run is K = 1. The moments are the rows of (K, P) tensors that are
+  also the state of each run's own `torch.optim.Adam`, so checkpoints and resumes see a plain Adam per run. With
+  `compile`, `torch.compile` makes `STEPS_PER_CALL` consecutive steps one graph (about 30 s of compiling at the
+  start); without, the same function runs eagerly (slow: for tests).
+- `EagerStep`: the reference, one run as PyTorch runs it: the loss module's forward, `backward()`,
+  `torch.nn.utils.clip_grad_norm_` and `torch.optim.Adam` on the flat parameter (tests hold StackedStep to it).
 
-- `EagerStep`: the loss module's forward, `backward()`, `torch.nn.utils.clip_grad_norm_` and `torch.optim.Adam`
-  (fused) on the flat parameter, as PyTorch runs them.
-- `CompiledStep`: the same four as one function for `torch.compile`: the gradient comes from `torch.func.grad`
-  over `torch.func.functional_call` of the same ClipPPOLoss module (bit for bit the gradient `backward()` gives),
-  then the clip and torch's Adam update written out, in place on the flat parameter and on the optimiser's own
-  state tensors (so checkpoints and resumes see a plain `torch.optim.Adam`). With 2x64 networks and minibatches of
-  64 the arithmetic is tiny and a step is all per-call overhead, so one compiled call makes `STEPS_PER_CALL`
-  consecutive steps (one after the other, each on its own minibatch, as separate calls would), and on the CPU
-  inductor writes the graph's wrapper in C++ (`cpp_wrapper`) rather than Python. On a 2-core AMD EPYC: 0.96 ms per
-  step for one step per call with the Python wrapper, 0.66 ms for two with the C++ one (the same minute, paired
-  repetitions; about 30 s of compiling at the start instead of 8 s).
+On a 2-core AMD EPYC (AVX2), 2x64 mirrored networks, minibatches of 64, one thread, compiled: 0.73 ms per step for
+one run, 2.2 ms for a step of five (0.44 ms a run-step); the single run's former compiled step, 0.60-0.86 ms.
 
-Both take minibatches as a tuple of tensors in `keys` order: called, one minibatch (each (batch, ...)); `steps`,
-k consecutive ones (each (k, batch, ...)). They return the detached loss outputs that `MinibatchLoss` logs, (n,)
-for one step and (k, n) for k.
+Steps take minibatches as tuples of tensors in `keys` order: called, one minibatch per run (each (K, batch, ...));
+`steps`, k consecutive ones (each (K, k, batch, ...)). They return the detached loss outputs that `MinibatchLoss`
+logs, (K, n) for one step and (K, k, n) for k.
 """
 
 from __future__ import annotations
@@ -32,7 +34,8 @@ STEPS_PER_CALL = 2
 
 class MinibatchLoss(nn.Module):
     """ClipPPOLoss on one minibatch -> (the total loss to minimise, the `keys` of its output as one detached
-    vector for the logs)."""
+    vector for the logs). The loss terms are averaged here: build the ClipPPOLoss with reduction="none" (its own
+    mean reduction squeezes a 0-d tensor, which vmap refuses); the mean is the same arithmetic."""
 
     def __init__(self, loss: ClipPPOLoss, keys: tuple[str, ...]):
         super().__init__()
@@ -40,9 +43,9 @@ class MinibatchLoss(nn.Module):
 
     def forward(self, mb: TensorDict) -> tuple[torch.Tensor, torch.Tensor]:
         out = self.loss(mb)
-        total = out["loss_objective"] + out["loss_critic"]
+        total = out["loss_objective"].mean() + out["loss_critic"].mean()
         if "loss_entropy" in out.keys():
-            total = total + out["loss_entropy"]
+            total = total + out["loss_entropy"].mean()
         return total, torch.stack([out[k].detach().mean().to(total.dtype) for k in self.keys])
 
 
@@ -81,73 +84,154 @@ class EagerStep:
         return torch.stack([self(*(t[j] for t in tensors)) for j in range(tensors[0].shape[0])])
 
 
-class CompiledStep:
-    """The same steps as compiled functions (`ppo.compile=true`); see the module docstring.
 
-    `flat` must be the flat parameter of which `loss`'s parameters are views (`flat_params.flatten_parameters`):
-    the steps write the new values into it, so the modules see them. Its `.grad` is left untouched. One compiled
-    function per number of steps per call (1 to STEPS_PER_CALL), each compiled on first use."""
 
-    def __init__(self, loss: MinibatchLoss, flat: nn.Parameter, optim: torch.optim.Adam, max_grad_norm: float,
-                 keys: tuple[str, ...]):
-        if len(optim.param_groups) != 1 or len(optim.param_groups[0]["params"]) != 1:
-            raise ValueError("CompiledStep needs an Adam over the one flat parameter")
-        group = optim.param_groups[0]
-        if group["amsgrad"] or group["weight_decay"] or group["maximize"]:
-            raise ValueError("CompiledStep implements plain Adam (no amsgrad, weight decay or maximize)")
-        self.loss, self.flat, self.optim, self.keys = loss, flat, optim, keys
-        base = flat.data.storage_offset()
-        self._views = []  # (name, offset in flat, shape) of each parameter of the loss module
-        for name, p in loss.named_parameters():
-            if p.data.untyped_storage().data_ptr() != flat.data.untyped_storage().data_ptr():
-                raise ValueError(f"CompiledStep: parameter {name} is not a view of the flat parameter")
+def stack_runs(losses: list[nn.Module]) -> tuple[torch.Tensor, list[nn.Parameter]]:
+    """Make the trainable parameters of K runs' loss modules (of one architecture) views of one (K, P) tensor.
+
+    Returns (theta, flats): theta (K, P); flats[k], run k's flat Parameter (P,), a view of theta[k] whose `.grad`
+    (zeroed) is a view of one (K, P) gradient; each parameter of losses[k] is a view of flats[k] (as
+    `flat_params.flatten_parameters` makes it for one run), so the modules, their state_dicts and each run's Adam
+    over flats[k] see every step written into theta."""
+    per_run = [list(dict.fromkeys(loss.parameters())) for loss in losses]
+    shapes = [[p.shape for p in ps] for ps in per_run]
+    if any(s != shapes[0] for s in shapes):
+        raise ValueError("stack_runs needs runs of one architecture")
+    ref = per_run[0][0]
+    theta = torch.stack([torch.cat([p.detach().reshape(-1) for p in ps]) for ps in per_run]).to(ref.dtype)
+    grad = torch.zeros_like(theta)
+    flats = []
+    for k, ps in enumerate(per_run):
+        flat = nn.Parameter(theta[k])  # shares theta's storage
+        flat.grad = grad[k]
+        offset = 0
+        for p in ps:
+            n = p.numel()
+            p.data = theta[k, offset:offset + n].view_as(p)
+            p.grad = grad[k, offset:offset + n].view_as(p)
+            offset += n
+        flats.append(flat)
+    return theta, flats
+
+
+class StackedStep:
+    """K runs' gradient steps, one call for all (module docstring).
+
+    losses[k]: run k's MinibatchLoss (parameters made views of `theta` by `stack_runs`); flats[k], optims[k]: its
+    flat Parameter and its Adam (one param group over flats[k], no amsgrad, weight decay or maximize; betas and eps
+    alike across runs; the learning rates are each run's own). max_grad_norm: each run clips its own gradient to it."""
+
+    def __init__(self, losses: list[MinibatchLoss], theta: torch.Tensor, flats: list[nn.Parameter],
+                 optims: list[torch.optim.Adam], max_grad_norm: float, keys: tuple[str, ...], compile: bool = True):
+        groups = [o.param_groups for o in optims]
+        if any(len(g) != 1 or len(g[0]["params"]) != 1 for g in groups):
+            raise ValueError("StackedStep needs one Adam per run over its one flat parameter")
+        g0 = groups[0][0]
+        if any(g[0]["amsgrad"] or g[0]["weight_decay"] or g[0]["maximize"] for g in groups):
+            raise ValueError("StackedStep implements plain Adam (no amsgrad, weight decay or maximize)")
+        if any((g[0]["betas"], g[0]["eps"]) != (g0["betas"], g0["eps"]) for g in groups):
+            raise ValueError("StackedStep needs the same Adam betas and eps in every run")
+        self.losses, self.theta, self.flats, self.optims, self.keys = losses, theta, flats, optims, keys
+        self.K = len(losses)
+        template = losses[0]
+        base = flats[0].data.storage_offset()
+        self._views = []  # (name, offset in a run's row, shape) of each parameter of the loss module
+        for name, p in template.named_parameters():
+            if p.data.untyped_storage().data_ptr() != theta.untyped_storage().data_ptr():
+                raise ValueError(f"StackedStep: parameter {name} is not a view of the stacked parameters")
             self._views.append((name, p.data.storage_offset() - base, p.shape))
-        self._lr = torch.zeros((), dtype=flat.dtype, device=flat.device)  # a tensor: no recompiles as lr anneals
-        beta1, beta2 = group["betas"]
-        eps, max_norm = float(group["eps"]), float(max_grad_norm)
+        # one name per floating buffer: actor and critic share the observation normaliser (one module), which
+        # functional_call then sets and puts back once (given under each alias, it puts back a vmapped tensor)
+        self._buffer_names = [n for n, b in template.named_buffers() if b.is_floating_point()]
+        self.exp_avg = torch.zeros_like(theta)
+        self.exp_avg_sq = torch.zeros_like(theta)
+        fused = bool(g0.get("fused"))
+        self.step_t = torch.zeros(self.K, dtype=torch.float32, device=theta.device if fused else "cpu")
+        """(K,) Adam's step counts; with exp_avg and exp_avg_sq (K, P), the rows of each run's Adam state."""
+        self._lr = torch.zeros(self.K, dtype=theta.dtype, device=theta.device)
+        beta1, beta2 = g0["betas"]
+        eps, max_norm = float(g0["eps"]), float(max_grad_norm)
+        self.bind()
 
-        def one(theta: torch.Tensor, exp_avg: torch.Tensor, exp_avg_sq: torch.Tensor, step_t: torch.Tensor,
-                lr: torch.Tensor, tensors: tuple[torch.Tensor, ...]) -> torch.Tensor:
-            grad, parts = torch.func.grad(self._loss, has_aux=True)(theta, *tensors)
-            # torch.nn.utils.clip_grad_norm_
+        def one(theta, exp_avg, exp_avg_sq, step_t, lr, buffers, tensors):
+            grad, parts = torch.func.grad(self._loss, has_aux=True)(theta, buffers, *tensors)
+            # torch.nn.utils.clip_grad_norm_, on this run's gradient
             grad = grad * torch.clamp(max_norm / (torch.linalg.vector_norm(grad) + 1e-6), max=1.0)
             # torch.optim.Adam (_single_tensor_adam, no amsgrad, no weight decay)
-            step_t.add_(1)
-            exp_avg.lerp_(grad, 1 - beta1)
-            exp_avg_sq.mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
+            step_t = step_t + 1
+            exp_avg = torch.lerp(exp_avg, grad, 1 - beta1)
+            exp_avg_sq = exp_avg_sq * beta2 + grad * grad * (1 - beta2)
             bias1 = 1 - beta1 ** step_t.to(theta.dtype)
             bias2 = 1 - beta2 ** step_t.to(theta.dtype)
-            denom = (exp_avg_sq.sqrt() / bias2.sqrt()).add_(eps)
-            theta.sub_(lr / bias1 * exp_avg / denom)
-            return parts
+            denom = exp_avg_sq.sqrt() / bias2.sqrt() + eps
+            theta = theta - lr / bias1 * exp_avg / denom
+            return theta, exp_avg, exp_avg_sq, step_t, parts
 
-        def several(theta, exp_avg, exp_avg_sq, step_t, lr, *tensors):
-            return torch.stack([one(theta, exp_avg, exp_avg_sq, step_t, lr, tuple(t[j] for t in tensors))
-                                for j in range(tensors[0].shape[0])])
+        stepped = torch.func.vmap(one)
 
-        options = {"cpp_wrapper": True} if flat.device.type == "cpu" else None
-        self._compiled = {}  # steps per call -> compiled function
-        self._make = lambda: torch.compile(several, options=options)
+        def several(theta, exp_avg, exp_avg_sq, step_t, lr, buffers, *tensors):
+            k = tensors[0].shape[1]
+            parts = []
+            th, m, v, st = theta, exp_avg, exp_avg_sq, step_t.to(theta.device)
+            for j in range(k):
+                th, m, v, st, p = stepped(th, m, v, st, lr, buffers, tuple(t[:, j] for t in tensors))
+                parts.append(p)
+            theta.copy_(th)
+            exp_avg.copy_(m)
+            exp_avg_sq.copy_(v)
+            step_t.copy_(st)
+            return torch.stack(parts, 1)
 
-    def _loss(self, theta: torch.Tensor, *tensors: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        options = {"cpp_wrapper": True} if theta.device.type == "cpu" else None
+        self._fn = torch.compile(several, options=options) if compile else several
+
+    def _loss(self, theta: torch.Tensor, buffers: dict, *tensors: torch.Tensor):
         params = {name: theta[o:o + shape.numel()].view(shape) for name, o, shape in self._views}
-        return torch.func.functional_call(self.loss, params, (_minibatch(self.keys, tensors),))
+        # tie_weights=False: the shared normaliser's buffers are given under one name and set once (tying would
+        # set them under every alias and put a vmapped tensor back)
+        return torch.func.functional_call(self.losses[0], {**params, **buffers}, (_minibatch(self.keys, tensors),),
+                                          tie_weights=False)
 
-    def _run(self, k: int, tensors: tuple[torch.Tensor, ...]) -> torch.Tensor:
-        fn = self._compiled.get(k)
-        if fn is None:
-            fn = self._compiled[k] = self._make()
-        state = _adam_state(self.optim, self.flat)  # looked up each call: a resume replaces the state tensors
-        self._lr.fill_(self.optim.param_groups[0]["lr"])
-        return fn(self.flat.detach(), state["exp_avg"], state["exp_avg_sq"], state["step"], self._lr, *tensors)
+    def bind(self) -> None:
+        """Make each run's Adam state the rows of the stacked moments, taking over what its Adam holds (a state
+        loaded from a checkpoint) or zeros when it holds none yet (Adam's own first-step state)."""
+        for k, (optim, flat) in enumerate(zip(self.optims, self.flats)):
+            state = optim.state[flat]
+            if state:
+                self.exp_avg[k].copy_(state["exp_avg"])
+                self.exp_avg_sq[k].copy_(state["exp_avg_sq"])
+                self.step_t[k] = float(state["step"])
+            state["step"] = self.step_t[k]
+            state["exp_avg"] = self.exp_avg[k]
+            state["exp_avg_sq"] = self.exp_avg_sq[k]
+
+    def _bound(self) -> bool:
+        ptr = self.exp_avg.untyped_storage().data_ptr()
+        return all(o.state[f].get("exp_avg") is not None
+                   and o.state[f]["exp_avg"].untyped_storage().data_ptr() == ptr for o, f in zip(self.optims, self.flats))
+
+    def _run(self, tensors: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        if not self._bound():  # an Adam state was loaded or reset since: take it over
+            self.bind()
+        self._lr.copy_(torch.tensor([o.param_groups[0]["lr"] for o in self.optims], dtype=self._lr.dtype))
+        buffers = self._stacked_buffers()
+        with torch.no_grad():
+            return self._fn(self.theta, self.exp_avg, self.exp_avg_sq, self.step_t, self._lr, buffers, *tensors)
+
+    def _stacked_buffers(self) -> dict[str, torch.Tensor]:
+        """name -> (K, ...) the runs' buffers: normaliser statistics, clip range, loss coefficients, mirror signs."""
+        per_run = [dict(loss.named_buffers()) for loss in self.losses]
+        return {name: torch.stack([b[name] for b in per_run]) for name in self._buffer_names}
 
     def __call__(self, *tensors: torch.Tensor) -> torch.Tensor:
-        """One step on one minibatch (each tensor (batch, ...)) -> (n,) logged outputs."""
-        return self.steps(*(t.unsqueeze(0) for t in tensors))[0]
+        """One step of every run, each on its own minibatch (each tensor (K, batch, ...)) -> (K, n) logged outputs."""
+        return self.steps(*(t.unsqueeze(1) for t in tensors))[:, 0]
 
     def steps(self, *tensors: torch.Tensor) -> torch.Tensor:
-        """k <= STEPS_PER_CALL consecutive steps in one call, minibatch j from each tensor's [j] -> (k, n)."""
-        k = tensors[0].shape[0]
-        if not 1 <= k <= STEPS_PER_CALL:
-            raise ValueError(f"CompiledStep.steps takes 1 to {STEPS_PER_CALL} minibatches per call, not {k}")
-        return self._run(k, tensors)
+        """k <= STEPS_PER_CALL consecutive steps of every run in one call, minibatch j of run r from each tensor's
+        [r, j] (each (K, k, batch, ...)) -> (K, k, n)."""
+        k = tensors[0].shape[1]
+        if not 1 <= k <= STEPS_PER_CALL or tensors[0].shape[0] != self.K:
+            raise ValueError(f"StackedStep.steps takes ({self.K}, 1 to {STEPS_PER_CALL}, batch, ...) minibatches, "
+                             f"not {tuple(tensors[0].shape[:2])}")
+        return self._run(tensors)

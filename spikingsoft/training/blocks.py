@@ -1,0 +1,68 @@
+"""The policy of a batch of K training runs as one TorchRL module for the collector: run k's actor acts for its own
+block of snakes, rows [k·n, (k+1)·n) of the env's batch (n = num_envs per run, `TargetReaching.seed_blocks`).
+
+The K actors' networks (observation -> the distribution's parameters) run as one call, `torch.func.vmap` over the
+runs of `functional_call` with each run's own parameters and buffers (its observation statistics); then each run's
+own distribution module (TorchRL's, as in its `ProbabilisticActor`) draws its actions under its own RNG
+(`run_rng.RunRNG`) and scores them. One run is the case K = 1.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModuleBase
+from torch import nn
+
+from .run_rng import RunRNG
+
+
+class StackedPolicy(TensorDictModuleBase):
+    """actors[k] (ProbabilisticActors of one architecture: a TensorDictModule net, then a distribution module) on
+    rows [k·n, (k+1)·n) of the input's first dimension; their outputs written into the input TensorDict, in row
+    order. Also callable with keyword tensors, as a TensorDictModule is (`policy(observation=obs)`)."""
+
+    def __init__(self, actors: list[ProbabilisticTensorDictSequential], rngs: list[RunRNG]):
+        super().__init__()
+        if len(actors) != len(rngs) or not actors:
+            raise ValueError("StackedPolicy needs one RNG per actor")
+        self.actors = nn.ModuleList(actors)
+        self.rngs = rngs
+        net = actors[0].module[0]
+        self.net_in_keys, self.net_out_keys = list(net.in_keys), list(net.out_keys)
+        self.in_keys = list(actors[0].in_keys)
+        self.out_keys = list(actors[0].out_keys)
+        self._nets = [a.module[0].module for a in actors]
+        self._run_params = [list(n.named_parameters()) for n in self._nets]
+        self._run_buffers = [[(k, b) for k, b in n.named_buffers() if b.is_floating_point()] for n in self._nets]
+
+    def _stacked(self) -> dict[str, torch.Tensor]:
+        """name -> (K, ...): every run's network parameters and floating buffers, stacked (a copy of a few kB)."""
+        out = {}
+        for per_run in (self._run_params, self._run_buffers):
+            for j, (name, _) in enumerate(per_run[0]):
+                out[name] = torch.stack([run[j][1] for run in per_run])
+        return out
+
+    def forward(self, td: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        if td is None:  # TensorDictModule's keyword call: the outputs as a tuple, in out_keys order
+            out = self(TensorDict(kwargs, batch_size=next(iter(kwargs.values())).shape[:1]))
+            return tuple(out.get(k) for k in self.out_keys)
+        K = len(self.actors)
+        n, rem = divmod(td.shape[0], K)
+        if rem:
+            raise ValueError(f"a batch of {td.shape[0]} rows does not split into {K} runs' blocks")
+        x = [td.get(k).unflatten(0, (K, n)) for k in self.net_in_keys]
+        net = self._nets[0]
+        outs = torch.func.vmap(lambda p, *xs: torch.func.functional_call(net, p, xs, tie_weights=False))(
+            self._stacked(), *x)
+        outs = outs if isinstance(outs, tuple) else (outs,)
+        params = dict(zip(self.net_out_keys, outs))  # each (K, n, ...)
+        dists = []
+        for k, (actor, rng) in enumerate(zip(self.actors, self.rngs)):
+            block = TensorDict({key: v[k] for key, v in params.items()}, batch_size=[n])
+            with rng:  # the run's own action noise
+                dists.append(actor.module[1](block))
+        for key in self.out_keys:
+            td.set(key, torch.cat([d.get(key) for d in dists]) if key not in params else params[key].flatten(0, 1))
+        return td
