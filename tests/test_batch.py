@@ -193,3 +193,27 @@ def test_a_full_disk_mid_batch_names_every_runs_last_checkpoint(tmp_path):
     r = run([*BATCHED, f"resume={a},{b}", "ppo.total_frames=48"])  # then together again
     assert r.returncode == 0, r.stderr[-2000:]
     assert [ckpt_io.load(p)["frames"] for p in (a, b)] == [48, 48]
+
+
+def test_the_batchs_policy_draws_each_runs_actions_as_its_own_actor_would(tmp_path):
+    """The collector's policy of a batch: run k's block gets run k's actor's loc and scale, actions drawn with run
+    k's own noise, and the log-probability TorchRL's IndependentNormal gives them; deterministic play is the mean."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    from torchrl.modules import IndependentNormal
+
+    t = Trainer([tiny_cfg(seed=0), tiny_cfg(seed=1)], [tmp_path / "a", tmp_path / "b"])
+    obs = torch.randn(8, t.task.obs_dim, generator=torch.Generator().manual_seed(2)) * 3
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        out = t.policy(observation=obs)
+    loc, scale, action, log_prob = out
+    for k, r in enumerate(t.runs):
+        rows = slice(4 * k, 4 * k + 4)
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            own = r.actor(observation=obs[rows])
+        torch.testing.assert_close(loc[rows], own[0], rtol=1e-6, atol=1e-6)
+        torch.testing.assert_close(scale[rows], own[1])
+        torch.testing.assert_close(log_prob[rows], IndependentNormal(own[0], own[1]).log_prob(action[rows]),
+                                   rtol=1e-5, atol=1e-5)
+    assert not torch.allclose(action, loc)  # drawn, not the mean
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert torch.equal(t.policy(observation=obs)[2], loc)

@@ -4,15 +4,19 @@ block of snakes, rows [k·n, (k+1)·n) of the env's batch (n = num_envs per run,
 The K actors' networks (observation -> the distribution's parameters) run as one call, `torch.func.vmap` over the
 runs of `functional_call` with each run's own parameters and buffers (its observation statistics); then each run's
 own distribution module (TorchRL's, as in its `ProbabilisticActor`) draws its actions under its own RNG
-(`run_rng.RunRNG`) and scores them. One run is the case K = 1.
+(`run_rng.RunRNG`) and scores them; for the default recipe's Gaussian the collector's random draws are made for all
+runs in one pass instead, loc + scale · ε with each run's ε from its own RNG, scored by the Normal's log-density
+(IndependentNormal's). One run is the case K = 1.
 """
 
 from __future__ import annotations
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModuleBase
+from tensordict.nn import InteractionType, ProbabilisticTensorDictSequential, TensorDictModuleBase
+from tensordict.nn.probabilistic import interaction_type
 from torch import nn
+from torchrl.modules import IndependentNormal
 
 from .run_rng import RunRNG
 
@@ -35,6 +39,11 @@ class StackedPolicy(TensorDictModuleBase):
         self._nets = [a.module[0].module for a in actors]
         self._run_params = [list(n.named_parameters()) for n in self._nets]
         self._run_buffers = [[(k, b) for k, b in n.named_buffers() if b.is_floating_point()] for n in self._nets]
+        dist = actors[0].module[1]
+        self._log_prob_key = getattr(dist, "log_prob_key", "action_log_prob")
+        self._gaussian = (dist.distribution_class is IndependentNormal and not dist.distribution_kwargs
+                          and set(self.out_keys) == {"loc", "scale", "action", self._log_prob_key})
+        """The default recipe's Gaussian: its draws are loc + scale · N(0, 1), made here for all runs in one pass."""
 
     def _stacked(self) -> dict[str, torch.Tensor]:
         """name -> (K, ...): every run's network parameters and floating buffers, stacked (a copy of a few kB)."""
@@ -58,6 +67,18 @@ class StackedPolicy(TensorDictModuleBase):
             self._stacked(), *x)
         outs = outs if isinstance(outs, tuple) else (outs,)
         params = dict(zip(self.net_out_keys, outs))  # each (K, n, ...)
+        if self._gaussian and interaction_type() == InteractionType.RANDOM:  # the collector's draws, all runs at once
+            loc, scale = params["loc"], params["scale"]
+            eps = []
+            for rng in self.rngs:
+                with rng:  # the run's own action noise
+                    eps.append(torch.randn(loc.shape[1:], dtype=loc.dtype, device=loc.device))
+            action = loc + scale * torch.stack(eps)
+            log_prob = torch.distributions.Normal(loc, scale).log_prob(action).sum(-1)  # IndependentNormal's
+            out = {**params, "action": action, self._log_prob_key: log_prob}
+            for key in self.out_keys:
+                td.set(key, out[key].flatten(0, 1))
+            return td
         dists = []
         for k, (actor, rng) in enumerate(zip(self.actors, self.rngs)):
             block = TensorDict({key: v[k] for key, v in params.items()}, batch_size=[n])

@@ -9,7 +9,7 @@ The default recipe (conf/ppo/torchrl.yaml) is PPO as Stable-Baselines3 runs it, 
 Gaussian with orthogonal initialisation, observations by running mean/std clipped at 10, rewards by the running std
 of the discounted return, MSE value loss, Adam eps 1e-5, no entropy bonus, lr 3e-4 annealed linearly to 0, 50 s
 episodes, 8192 frames per update in minibatches of 64 for 10 epochs. `ppo.compile` compiles the gradient steps
-(loss, gradient, clip and Adam: `sgd_step.CompiledStep`), two consecutive minibatches per compiled call (timings in
+(loss, gradient, clip and Adam: `sgd_step.StackedStep`), two consecutive minibatches per compiled call (timings in
 sgd_step's docstring).
 """
 
@@ -116,10 +116,12 @@ class PPOConfig:
     update_threads: int = 1
     """torch threads of the policy, GAE and the PPO update; the fused physics steps the snakes on the run's
     `threads`. Minibatches of 64 and 64 snakes through 2x64 networks are too small to share between threads: on 2
-    cores a second one only added synchronisation (collection 2.84 s per 8192 frames against 2.75 s on one)."""
+    cores a second one only added synchronisation (collection 2.84 s per 8192 frames against 2.75 s on one). A batch
+    of several runs makes its stacked gradient steps on all the run's `threads` (five runs: 2.8 s per update on two
+    against 3.6 s on one, 2-core AMD EPYC)."""
     compile: bool = False
-    """torch.compile the gradient steps: loss, gradient, clip and Adam of two consecutive minibatches in one graph
-    (`sgd_step.CompiledStep`; about 30 s of compiling at the start; conf/ppo/torchrl.yaml sets it)."""
+    """torch.compile the gradient steps: loss, gradient, clip and Adam of two consecutive minibatches of every run in
+    one graph (`sgd_step.StackedStep`; about 30 s of compiling at the start; conf/ppo/torchrl.yaml sets it)."""
     obs_norm: str = "diag"
     """Observation normaliser (networks.RunningNorm): `diag` or `whiten`. The dataclass default is what
     checkpoints written before this setting existed used; conf/ppo/torchrl.yaml sets the recipe's choice."""
@@ -469,6 +471,7 @@ class Trainer:
             log.info("nothing to do: %d frames already trained", self.frames)
             return {} if self.K == 1 else [{} for _ in self.runs]
         threads = torch.get_num_threads()
+        self._sgd_threads = threads if self.K > 1 else min(threads, self.ppo.update_threads)
         if self.task.kernel == "fused":  # the physics on the run's threads, torch's small ops on update_threads
             self.task.loop_threads = threads  # (the torch kernel's physics is torch's own ops: it keeps them all)
             torch.set_num_threads(min(threads, self.ppo.update_threads))
@@ -562,14 +565,27 @@ class Trainer:
                 _set_lr(r.optim, max(r.ppo.lr_min, r.ppo.lr * (1.0 - frames / r.ppo.total_frames)))
             r.guard.snapshot()
         columns = tuple(torch.stack(c) for c in zip(*columns))  # each (K, frames, ...)
+        logged: list[torch.Tensor] = []
+        small_ops = torch.get_num_threads()
+        torch.set_num_threads(getattr(self, "_sgd_threads", small_ops))  # a batch's gradient steps share the cores
+        try:
+            self._epochs(columns, logged)
+        finally:
+            torch.set_num_threads(small_ops)
+        losses = torch.cat(logged, 1)  # (K, gradient steps, logged outputs)
+        return self._after_update(blocks, stats, losses)
+
+    def _epochs(self, columns: tuple[torch.Tensor, ...], logged: list[torch.Tensor]) -> None:
+        """`epochs` passes of every run over its own frames (columns: each (K, frames, ...)) in minibatches, in a new
+        random order per run and epoch (the last partial minibatch dropped); the logged outputs appended to `logged`."""
+        K = self.K
         N = columns[0].shape[1]
         mb_size = min(self.ppo.minibatch_size, N)
         n_mb = N // mb_size
         kl = self.ppo.lr_schedule == "kl"
         per_call = 1 if kl else STEPS_PER_CALL  # kl: the lr adapts after every step
-        logged: list[torch.Tensor] = []
-        for _ in range(self.ppo.epochs):  # each epoch: every frame once, in a new random order per run (the last
-            orders = []  # partial minibatch dropped)
+        for _ in range(self.ppo.epochs):
+            orders = []
             for r in self.runs:
                 with r.rng:
                     orders.append(torch.randperm(N, device=columns[0].device)[:n_mb * mb_size])
@@ -584,7 +600,10 @@ class Trainer:
                 if kl:
                     for r, v in zip(self.runs, parts[:, -1, -1].tolist()):
                         self._adapt_lr(r, v)
-        losses = torch.cat(logged, 1)  # (K, gradient steps, logged outputs)
+
+    def _after_update(self, blocks: list[TensorDict], stats: list[dict], losses: torch.Tensor) -> list[dict]:
+        """Check every run's update (`diverge.UpdateGuard`), then let its observation normaliser learn from its block
+        of the rollout; each run's metrics. losses: (K, gradient steps, logged outputs)."""
         for k, r in enumerate(self.runs):
             what = r.guard.check(losses[k], self.logged_keys)
             if what is not None:  # its parameters and Adam's state are back as they were before this update

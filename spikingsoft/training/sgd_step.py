@@ -29,7 +29,7 @@ from torch import nn
 from torchrl.objectives import ClipPPOLoss
 
 STEPS_PER_CALL = 2
-"""Gradient steps one compiled call makes (CompiledStep)."""
+"""Gradient steps one compiled call makes (StackedStep)."""
 
 
 class MinibatchLoss(nn.Module):
@@ -149,6 +149,10 @@ class StackedStep:
         self.step_t = torch.zeros(self.K, dtype=torch.float32, device=theta.device if fused else "cpu")
         """(K,) Adam's step counts; with exp_avg and exp_avg_sq (K, P), the rows of each run's Adam state."""
         self._lr = torch.zeros(self.K, dtype=theta.dtype, device=theta.device)
+        self._lrs: list[float] = []  # the learning rates in _lr
+        self._per_run: list[list[torch.Tensor]] | None = None  # each buffer name's K tensors
+        self._versions: tuple = ()
+        self._stacked: dict[str, torch.Tensor] = {}
         beta1, beta2 = g0["betas"]
         eps, max_norm = float(g0["eps"]), float(max_grad_norm)
         self.bind()
@@ -213,15 +217,26 @@ class StackedStep:
     def _run(self, tensors: tuple[torch.Tensor, ...]) -> torch.Tensor:
         if not self._bound():  # an Adam state was loaded or reset since: take it over
             self.bind()
-        self._lr.copy_(torch.tensor([o.param_groups[0]["lr"] for o in self.optims], dtype=self._lr.dtype))
+        lrs = [o.param_groups[0]["lr"] for o in self.optims]
+        if lrs != self._lrs:
+            self._lr.copy_(torch.tensor(lrs, dtype=self._lr.dtype))
+            self._lrs = lrs
         buffers = self._stacked_buffers()
         with torch.no_grad():
             return self._fn(self.theta, self.exp_avg, self.exp_avg_sq, self.step_t, self._lr, buffers, *tensors)
 
     def _stacked_buffers(self) -> dict[str, torch.Tensor]:
-        """name -> (K, ...) the runs' buffers: normaliser statistics, clip range, loss coefficients, mirror signs."""
-        per_run = [dict(loss.named_buffers()) for loss in self.losses]
-        return {name: torch.stack([b[name] for b in per_run]) for name in self._buffer_names}
+        """name -> (K, ...) the runs' buffers: normaliser statistics, clip range, loss coefficients, mirror signs;
+        stacked again only when one of them changed in place since (its version counter: the normaliser learns once
+        per iteration, not between gradient steps)."""
+        if self._per_run is None:
+            per_run = [dict(loss.named_buffers()) for loss in self.losses]
+            self._per_run = [[run[name] for run in per_run] for name in self._buffer_names]
+        versions = tuple(b._version for bs in self._per_run for b in bs)
+        if versions != self._versions:
+            self._stacked = {name: torch.stack(bs) for name, bs in zip(self._buffer_names, self._per_run)}
+            self._versions = versions
+        return self._stacked
 
     def __call__(self, *tensors: torch.Tensor) -> torch.Tensor:
         """One step of every run, each on its own minibatch (each tensor (K, batch, ...)) -> (K, n) logged outputs."""
