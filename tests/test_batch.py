@@ -1,7 +1,6 @@
 """Many seeds as one batched computation: K runs of one configuration trained together in one process
 (`training.ppo.Trainer` with K configs, `hydra/launcher=batched`), each an ordinary run folder."""
 
-import json
 import os
 import signal
 import subprocess
@@ -108,7 +107,7 @@ def test_runs_of_a_batch_must_share_their_config(tmp_path):
 
 def test_a_sweep_trains_as_one_batch_into_ordinary_run_folders(tmp_path):
     """`-m hydra/launcher=batched seed=0,1 ppo.lr=...`: one process, one batch of four runs (two seeds x two learning
-    rates), four run folders that evaluate.py plays and train.py resumes alone; a bad value in one run is refused
+    rates), four run folders whose policies play and which train.py resumes alone; a bad value in one run is refused
     before any trains."""
     sweep = tmp_path / "sweep"
     r = run([*BATCHED, "seed=0,1", "ppo.lr=3e-4,1e-3", *SMALL, "ppo.total_frames=32", "ppo.checkpoint_every=1",
@@ -129,12 +128,11 @@ def test_a_sweep_trains_as_one_batch_into_ordinary_run_folders(tmp_path):
     r = run([f"resume={runs[2]}", "ppo.total_frames=48"])
     assert r.returncode == 0 and f"resuming {runs[2]} at iteration 2" in r.stdout, r.stderr[-2000:]
     assert ckpt_io.load(runs[2])["frames"] == 48
-    e = subprocess.run([sys.executable, "evaluate.py", f"checkpoint={runs[1]}", "episodes=2", "batch=2",
-                        f"hydra.run.dir={tmp_path / 'eval'}"], cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert e.returncode == 0, e.stderr[-2000:]
-    played = json.loads((tmp_path / "eval" / "metrics.json").read_text())["runs"]
-    assert [(r["label"], r["checkpoint"], r["frames"]) for r in played] == \
-        [("dts_3x3_seed0", str(runs[1] / "checkpoint.pt"), 32)]
+    from spikingsoft.pretrained import load_policy  # what evaluate.py and the adapters play
+
+    act = load_policy(runs[1])
+    assert act.config["seed"] == 0 and act.config["ppo"]["lr"] == 1e-3
+    assert act(torch.zeros(3, 23)).shape == (3, 6)
     # the batch again: its runs are at 32 and 48 frames now, so they continue one by one
     r = run([*BATCHED, f"resume={','.join(map(str, runs))}", "ppo.total_frames=64"])
     assert r.returncode == 1 and "Traceback" not in r.stderr

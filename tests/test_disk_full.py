@@ -282,7 +282,10 @@ def test_a_run_folder_that_vanishes_mid_run_ends_in_one_sentence(tmp_path):
     shutil.rmtree(tmp_path / "gone", ignore_errors=True)
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 1 and "Traceback" not in err, err[-2000:]
-    assert err.strip().splitlines()[-1] == (
+    # the logs or the next checkpoint meet the missing folder first, as the rename falls in the iteration
+    assert err.strip().splitlines()[-1] in (
         f"error: could not write the logs in {run_dir / 'logs'}: the run folder no longer exists; its checkpoints "
-        "went with it: start the run again.")
+        "went with it: start the run again.",
+        f"error: could not write {run_dir / 'checkpoint.pt'}: the folder no longer exists; its checkpoints went with "
+        "it: start the run again.")
     assert not run_dir.exists()  # not silently made again

@@ -1,5 +1,5 @@
 """A short run of the default PPO recipe on the 3x3 dts env improves the policy it trains (fixed seeds, one
-thread, eager update; about two minutes idle on a 2-core CPU, most of it the simulator)."""
+thread, the compiled update as train.py runs it; about a minute idle on a 2-core CPU, most of it the simulator)."""
 
 import torch
 
@@ -14,7 +14,8 @@ CFG = {
     "env": {"target_center": [3.0, 0.0], "target_radius": 2.0},
     # the default recipe (PPOConfig's defaults are conf/ppo/torchrl.yaml's) with shorter episodes, 12 updates and
     # a fixed learning rate (annealed to 0 over so short a run, it would learn half as much)
-    "ppo": {"total_frames": 64 * 128 * 12, "time_limit": 15.0, "checkpoint_every": 100, "lr_schedule": "fixed"},
+    "ppo": {"total_frames": 64 * 128 * 12, "time_limit": 15.0, "checkpoint_every": 100, "lr_schedule": "fixed",
+            "compile": True},  # 15,360 gradient steps: eager, vmapped (sgd_step.StackedStep), they would take 2 min
     "num_envs": 64, "dtype": "float32", "device": "cpu", "seed": 0,
 }
 

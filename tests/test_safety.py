@@ -15,6 +15,8 @@ import torch
 from spikingsoft.errors import ConfigError
 from spikingsoft.training import checkpoint as ckpt_io
 from small_runs import SMALL
+from spikingsoft.training.ppo import Trainer
+from test_training import tiny_cfg
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -85,8 +87,7 @@ def small_run(run_dir: Path, *extra: str) -> subprocess.CompletedProcess:
 
 def test_a_diverging_run_stops_with_its_last_checkpoint_unchanged(tmp_path):
     run_dir = tmp_path / "run"
-    r = small_run(run_dir, "ppo.total_frames=32")
-    assert r.returncode == 0, r.stderr[-2000:]
+    Trainer(tiny_cfg(total=32), run_dir).train(progress=False)  # two iterations of 16 frames, a checkpoint each
     digest = hashlib.sha256((run_dir / "checkpoint.pt").read_bytes()).hexdigest()
     # a learning rate far too large: the first update of the resume turns the parameters non-finite
     r = run("train.py", f"resume={run_dir}", "ppo.total_frames=320", "ppo.lr=1e8")
@@ -148,9 +149,7 @@ def test_a_second_writer_is_refused_and_a_killed_holder_frees_the_folder(tmp_pat
     from spikingsoft.training.lock import RunLock, holder
 
     run_dir = tmp_path / "run"
-    r = small_run(run_dir, "ppo.total_frames=16")
-    assert r.returncode == 0, r.stderr[-2000:]
-    before = sorted(p.name for p in run_dir.rglob("*"))
+    Trainer(tiny_cfg(total=16), run_dir).train(progress=False)
     ck_bytes = (run_dir / "checkpoint.pt").read_bytes()
     # a process that holds the run folder as a training does, until it is killed
     holder_proc = subprocess.Popen([sys.executable, "-c", "import sys, time; from spikingsoft.training.lock import "
@@ -158,6 +157,7 @@ def test_a_second_writer_is_refused_and_a_killed_holder_frees_the_folder(tmp_pat
                                     "time.sleep(600)", str(run_dir)], cwd=ROOT, stdout=subprocess.PIPE, text=True)
     try:
         assert holder_proc.stdout.readline().strip() == "held"
+        before = sorted(str(p.relative_to(run_dir)) for p in run_dir.rglob("*"))
         assert holder(run_dir) == f"process {holder_proc.pid} on {os.uname().nodename}"
         for args in ([f"resume={run_dir}", "ppo.total_frames=32"], [*SMALL, f"hydra.run.dir={run_dir}"]):
             r = run("train.py", *args)
@@ -166,7 +166,7 @@ def test_a_second_writer_is_refused_and_a_killed_holder_frees_the_folder(tmp_pat
                 r.stderr
         with pytest.raises(ConfigError, match="is in use by a training"):
             RunLock(run_dir).__enter__()
-        assert sorted(p.name for p in run_dir.rglob("*")) == before  # nothing written by the refused runs
+        assert sorted(str(p.relative_to(run_dir)) for p in run_dir.rglob("*")) == before  # the refused runs wrote nothing
         assert (run_dir / "checkpoint.pt").read_bytes() == ck_bytes
     finally:
         holder_proc.kill()
