@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Training frames/s of batches of K = 1, 8 and 64 dts 3x3 runs (64 snakes each) on one GPU, in under 10 minutes:
 #   bash benchmarks/gpu.sh                 # on a machine with CUDA; save its output under results/throughput/
-#   bash benchmarks/gpu.sh --cpu-check     # the same path on the CPU at a small size (a minute): what CI can run
+#   bash benchmarks/gpu.sh --cpu-check     # the same path on the CPU at a small size (10 s): what CI runs (tests/test_gpu_script.py)
 # Needs the project's .venv (make setup) with a CUDA build of torch on the GPU machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."

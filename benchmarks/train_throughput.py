@@ -83,7 +83,7 @@ def time_training(cfg: dict, warmup: int, iterations: int, runs: int = 0) -> dic
             trainer = make_trainer([{**cfg, "seed": s} for s in range(runs)], [Path(d) / str(s) for s in range(runs)])
         else:
             trainer = make_trainer(cfg, d)
-        trainer.train(progress=False, on_iteration=lambda t, m: rows.append(dict(m[0] if runs else m)))
+        trainer.train(progress=False, on_iteration=lambda t, m: rows.append(dict(m if isinstance(m, dict) else m[0])))
     timed = rows[warmup:]
     collect = statistics.median(r["collect_s"] for r in timed)
     update = statistics.median(r["update_s"] for r in timed)
