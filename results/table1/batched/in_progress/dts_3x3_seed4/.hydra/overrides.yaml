@@ -1,0 +1,2 @@
+- seed=4
+- threads=2
