@@ -1,0 +1,4 @@
+- checkpoint=[results/table1/batched/runs/dts_3x3_seed2]
+- episodes=1000
+- eval_seed=2024
+- threads=1

@@ -1,0 +1,4 @@
+- checkpoint=[results/table1/batched/runs/dts_3x3_seed3/snapshots/checkpoint_1007616.pt,results/table1/batched/runs/dts_3x3_seed3/snapshots/checkpoint_3006464.pt,results/table1/batched/runs/dts_3x3_seed3/snapshots/checkpoint_5005312.pt,results/table1/batched/runs/dts_3x3_seed3/snapshots/checkpoint_7004160.pt]
+- episodes=1000
+- eval_seed=2024
+- threads=1
