@@ -224,6 +224,9 @@ def test_a_run_folder_deleted_while_its_logs_are_written_is_not_made_again(tmp_p
     write = logger.csv.log_scalar
 
     def deleted_then_written(name, value, step=None):
+        # TensorBoard's writer thread may still be writing iteration 1's events into logs/tensorboard/, which made
+        # the rmtree fail now and then ("Directory not empty"): let it finish first
+        logger.tb.experiment.flush()
         shutil.rmtree(run)  # a cleaner, in the middle of an iteration's rows
         write("new_metric", value, step=step)  # a metric first logged now: its folders are made again
         assert (run / "logs" / "csv" / "scalars").is_dir()
