@@ -11,7 +11,6 @@ K over frames/s at K = 1). `benchmarks/gpu.sh` runs it on a GPU.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -22,18 +21,12 @@ sys.path.insert(0, str(HERE))
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    from train_throughput import configured, time_training, training_args
+
+    ap = training_args(__doc__, iterations=2)
     ap.add_argument("--runs", type=int, nargs="+", default=[1, 8, 64], help="batch sizes K to time")
-    ap.add_argument("--iterations", type=int, default=2, help="timed PPO iterations per K")
-    ap.add_argument("--warmup", type=int, default=1, help="PPO iterations before timing")
-    ap.add_argument("overrides", nargs="*", help="Hydra overrides of the training config (key=value)")
     args = ap.parse_args()
-    from train_throughput import compose, time_training
-
-    from spikingsoft.config import set_threads
-
-    cfg = compose(args.overrides)
-    threads = set_threads(cfg)
+    cfg, threads = configured(args.overrides)
     device = cfg.get("device", "cpu")
     name = torch.cuda.get_device_name() if device == "cuda" and torch.cuda.is_available() else "cpu"
     print(f"torch {torch.__version__}; device {device} ({name}); threads={threads}; num_envs={cfg['num_envs']} per "

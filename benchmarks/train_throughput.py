@@ -48,6 +48,23 @@ def compose(overrides: list[str]) -> dict:
         return to_dict(hydra_compose("config", overrides=overrides))
 
 
+def training_args(doc: str, iterations: int) -> argparse.ArgumentParser:
+    """The options every training benchmark takes: timed iterations, warm-up, Hydra overrides (positional)."""
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--iterations", type=int, default=iterations, help="timed PPO iterations")
+    ap.add_argument("--warmup", type=int, default=1, help="PPO iterations before timing")
+    ap.add_argument("overrides", nargs="*", help="Hydra overrides of the training config (key=value)")
+    return ap
+
+
+def configured(overrides: list[str]) -> tuple[dict, int]:
+    """The composed training config and the torch threads it sets."""
+    from spikingsoft.config import set_threads
+
+    cfg = compose(overrides)
+    return cfg, set_threads(cfg)
+
+
 def time_env(cfg: dict, steps: int, reps: int = 3) -> float:
     """Env steps/s of the bare task at cfg's batch size, random actions, finished envs restarted."""
     from spikingsoft.config import build_task
@@ -92,22 +109,18 @@ def time_training(cfg: dict, warmup: int, iterations: int, runs: int = 0) -> dic
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--iterations", type=int, default=4, help="timed PPO iterations")
-    ap.add_argument("--warmup", type=int, default=1, help="PPO iterations before timing")
+    ap = training_args(__doc__, iterations=4)
     ap.add_argument("--no-sb3", action="store_true", help="do not time ppo=sb3 beside the configuration")
     ap.add_argument("--env-steps", type=int, default=8, help="timed env steps per repetition of the bare env")
     ap.add_argument("--seconds", type=float, default=2.0, help="per PyElastica timing repetition (median of 3)")
     ap.add_argument("--batch", type=int, default=5, help="runs of the batch timed beside the single run (0: none)")
-    ap.add_argument("overrides", nargs="*", help="Hydra overrides of the training config (key=value)")
     args = ap.parse_args()
 
     from sim_throughput import time_pyelastica
 
     from spikingsoft.config import set_threads
 
-    cfg = compose(args.overrides)
-    threads = set_threads(cfg)
+    cfg, threads = configured(args.overrides)
     print(f"torch {torch.__version__}; config: defaults {' '.join(args.overrides)}; threads={threads}; "
           f"num_envs={cfg['num_envs']}, steps_per_env={cfg['ppo']['steps_per_env']}, controller={cfg['controller']['name']}, "
           f"snake={cfg['snake']['segments']}x{cfg['snake']['nodes']}", flush=True)
