@@ -215,3 +215,25 @@ def test_the_batchs_policy_draws_each_runs_actions_as_its_own_actor_would(tmp_pa
     assert not torch.allclose(action, loc)  # drawn, not the mean
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         assert torch.equal(t.policy(observation=obs)[2], loc)
+
+
+def test_the_compiled_policy_draws_what_the_eager_one_draws(tmp_path):
+    """ppo.compile compiles the batch's policy too (its K networks and the Gaussian's draw as one call): the same
+    locs, scales and log-probabilities as the eager call to float32 round-off, from the same noise of each run's RNG."""
+    import copy
+
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from spikingsoft.training.blocks import StackedPolicy
+
+    t = Trainer([tiny_cfg(seed=0), tiny_cfg(seed=1)], [tmp_path / "a", tmp_path / "b"])
+    rngs = [copy.deepcopy(r.rng) for r in t.runs]
+    compiled = StackedPolicy([r.policy for r in t.runs], rngs, compile=True)
+    obs = torch.randn(8, t.task.obs_dim, generator=torch.Generator().manual_seed(3)) * 3
+    for _ in range(2):  # the second call draws on from where each run's RNG stopped
+        with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+            eager, fast = t.policy(observation=obs), compiled(observation=obs)
+        for e, f in zip(eager, fast):
+            torch.testing.assert_close(f, e, rtol=1e-5, atol=1e-5)
+        assert not torch.equal(eager[2], eager[0])
+    assert all(torch.equal(a.state[0], b.state[0]) for a, b in zip(rngs, [r.rng for r in t.runs]))

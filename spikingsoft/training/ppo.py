@@ -117,11 +117,12 @@ class PPOConfig:
     """torch threads of the policy, GAE and the PPO update; the fused physics steps the snakes on the run's
     `threads`. Minibatches of 64 and 64 snakes through 2x64 networks are too small to share between threads: on 2
     cores a second one only added synchronisation (collection 2.84 s per 8192 frames against 2.75 s on one). A batch
-    of several runs makes its stacked gradient steps on all the run's `threads` (five runs: 2.8 s per update on two
-    against 3.6 s on one, 2-core AMD EPYC)."""
+    of several runs computes its advantages and makes its stacked gradient steps on all the run's `threads` (five
+    runs: 2.8 s per update on two against 3.6 s on one, 2-core AMD EPYC)."""
     compile: bool = False
     """torch.compile the gradient steps: loss, gradient, clip and Adam of two consecutive minibatches of every run in
-    one graph (`sgd_step.StackedStep`; about 30 s of compiling at the start; conf/ppo/torchrl.yaml sets it)."""
+    one graph (`sgd_step.StackedStep`), and the collector's policy: every run's actor and its Gaussian draw in one
+    graph (`blocks.StackedPolicy`); about 30 s of compiling at the start; conf/ppo/torchrl.yaml sets it."""
     obs_norm: str = "diag"
     """Observation normaliser (networks.RunningNorm): `diag` or `whiten`. The dataclass default is what
     checkpoints written before this setting existed used; conf/ppo/torchrl.yaml sets the recipe's choice."""
@@ -320,7 +321,7 @@ class Trainer:
                                     [r.optim for r in self.runs], p.max_grad_norm, self.loss_keys, compile=p.compile)
         """One gradient step of every run on its own minibatch, (K, batch, ...) tensors in `loss_keys` order -> the
         logged loss outputs (K, n)."""
-        self.policy = StackedPolicy([r.policy for r in self.runs], [r.rng for r in self.runs])
+        self.policy = StackedPolicy([r.policy for r in self.runs], [r.rng for r in self.runs], compile=p.compile)
         """The collector's policy: run k's actor on block k of the snakes, with run k's noise."""
         self.iteration, self.frames = 0, 0
         """Iterations and frames of each run (the runs of a batch advance together)."""
@@ -546,6 +547,21 @@ class Trainer:
                                                                         "o": b["observation"]}))
             self._diverged(k, f"the rollout's {' and '.join(bad)}")
         frames = self.frames + self.frames_per_batch
+        small_ops = torch.get_num_threads()
+        torch.set_num_threads(getattr(self, "_sgd_threads", small_ops))  # a batch's GAE and gradient steps share
+        try:                                                                # the cores
+            columns = self._columns(blocks, stats, frames)
+            logged: list[torch.Tensor] = []
+            self._epochs(columns, logged)
+        finally:
+            torch.set_num_threads(small_ops)
+        losses = torch.cat(logged, 1)  # (K, gradient steps, logged outputs)
+        return self._after_update(blocks, stats, losses)
+
+    def _columns(self, blocks: list[TensorDict], stats: list[dict], frames: int) -> tuple[torch.Tensor, ...]:
+        """Each run's rewards scaled and its advantages and value targets (GAE) on its block of the rollout, its
+        learning rate set for the update that ends at `frames`, and its guard's snapshot taken; what the loss reads,
+        in `loss_keys` order, each (K, frames, ...)."""
         columns = []
         for k, (r, b, st) in enumerate(zip(self.runs, blocks, stats)):
             train = b.exclude("episode_reward", ("next", "episode_reward"))
@@ -564,16 +580,7 @@ class Trainer:
             if r.ppo.lr_schedule == "linear":  # SB3's progress_remaining, counted after this rollout
                 _set_lr(r.optim, max(r.ppo.lr_min, r.ppo.lr * (1.0 - frames / r.ppo.total_frames)))
             r.guard.snapshot()
-        columns = tuple(torch.stack(c) for c in zip(*columns))  # each (K, frames, ...)
-        logged: list[torch.Tensor] = []
-        small_ops = torch.get_num_threads()
-        torch.set_num_threads(getattr(self, "_sgd_threads", small_ops))  # a batch's gradient steps share the cores
-        try:
-            self._epochs(columns, logged)
-        finally:
-            torch.set_num_threads(small_ops)
-        losses = torch.cat(logged, 1)  # (K, gradient steps, logged outputs)
-        return self._after_update(blocks, stats, losses)
+        return tuple(torch.stack(c) for c in zip(*columns))
 
     def _epochs(self, columns: tuple[torch.Tensor, ...], logged: list[torch.Tensor]) -> None:
         """`epochs` passes of every run over its own frames (columns: each (K, frames, ...)) in minibatches, in a new

@@ -4,7 +4,8 @@ training runs at once.
 - `StackedStep` (what the trainer runs): the K runs' parameters are the rows of one (K, P) tensor (`stack_runs`),
   and one call makes a gradient step of every run on its own minibatch: `torch.func.vmap` over the runs of the
   gradient (`torch.func.grad` over `torch.func.functional_call` of run 0's ClipPPOLoss module, with each run's own
-  parameters and buffers: its observation statistics, its clip range), each run's own global-norm clip (its own
+  parameters and buffers: its observation statistics, its clip range; the gradient of each parameter tensor, joined
+  into the run's flat gradient by one copy each), each run's own global-norm clip (its own
   gradient norm) and torch's Adam update written out, on each run's own moments and learning rate. Nothing is
   shared between runs but the arithmetic; a single run is K = 1. The moments are the rows of (K, P) tensors that are
   also the state of each run's own `torch.optim.Adam`, so checkpoints and resumes see a plain Adam per run. With
@@ -140,6 +141,10 @@ class StackedStep:
             if p.data.untyped_storage().data_ptr() != theta.untyped_storage().data_ptr():
                 raise ValueError(f"StackedStep: parameter {name} is not a view of the stacked parameters")
             self._views.append((name, p.data.storage_offset() - base, p.shape))
+        self._views.sort(key=lambda v: v[1])
+        if [o for _, o, _ in self._views] != [sum(s.numel() for _, _, s in self._views[:i]) for i in range(len(self._views))] \
+                or sum(s.numel() for _, _, s in self._views) != theta.shape[1]:
+            raise ValueError("StackedStep: the parameters do not tile a run's row of the stacked parameters")
         # one name per floating buffer: actor and critic share the observation normaliser (one module), which
         # functional_call then sets and puts back once (given under each alias, it puts back a vmapped tensor)
         self._buffer_names = [n for n, b in template.named_buffers() if b.is_floating_point()]
@@ -158,7 +163,12 @@ class StackedStep:
         self.bind()
 
         def one(theta, exp_avg, exp_avg_sq, step_t, lr, buffers, tensors):
-            grad, parts = torch.func.grad(self._loss, has_aux=True)(theta, buffers, *tensors)
+            # the gradient of each parameter tensor, joined into one flat vector (one copy per piece): the gradient
+            # of theta itself would be a sum of every piece's slice_backward, which inductor fuses into each kernel
+            # that reads it as a cascade of masked loads per element
+            pieces = tuple(theta[o:o + shape.numel()].view(shape) for _, o, shape in self._views)
+            grads, parts = torch.func.grad(self._loss, has_aux=True)(pieces, buffers, *tensors)
+            grad = torch.cat([g.reshape(-1) for g in grads])
             # torch.nn.utils.clip_grad_norm_, on this run's gradient
             grad = grad * torch.clamp(max_norm / (torch.linalg.vector_norm(grad) + 1e-6), max=1.0)
             # torch.optim.Adam (_single_tensor_adam, no amsgrad, no weight decay)
@@ -189,8 +199,8 @@ class StackedStep:
         options = {"cpp_wrapper": True} if theta.device.type == "cpu" else None
         self._fn = torch.compile(several, options=options) if compile else several
 
-    def _loss(self, theta: torch.Tensor, buffers: dict, *tensors: torch.Tensor):
-        params = {name: theta[o:o + shape.numel()].view(shape) for name, o, shape in self._views}
+    def _loss(self, pieces: tuple[torch.Tensor, ...], buffers: dict, *tensors: torch.Tensor):
+        params = {name: piece for (name, _, _), piece in zip(self._views, pieces)}
         # tie_weights=False: the shared normaliser's buffers are given under one name and set once (tying would
         # set them under every alias and put a vmapped tensor back)
         return torch.func.functional_call(self.losses[0], {**params, **buffers}, (_minibatch(self.keys, tensors),),
