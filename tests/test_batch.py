@@ -237,3 +237,29 @@ def test_the_compiled_policy_draws_what_the_eager_one_draws(tmp_path):
             torch.testing.assert_close(f, e, rtol=1e-5, atol=1e-5)
         assert not torch.equal(eager[2], eager[0])
     assert all(torch.equal(a.state[0], b.state[0]) for a, b in zip(rngs, [r.rng for r in t.runs]))
+
+
+def test_the_batchs_advantages_are_torchrls_gae_with_each_runs_critic(tmp_path):
+    """A batch computes GAE on its critics' values of the rollout made in one call (Trainer.values): the advantages
+    and value targets TorchRL's GAE gives with run k's own critic as its value network (float64, to 1e-12)."""
+    from tensordict import TensorDict
+
+    t = Trainer([f64(0), f64(1)], [tmp_path / "a", tmp_path / "b"])
+    n, T, D = t.num_envs, 5, t.task.obs_dim
+    g = torch.Generator().manual_seed(4)
+    rnd = lambda *shape: torch.randn(*shape, generator=g, dtype=torch.float64)
+    done = torch.rand(2 * n, T, 1, generator=g) < 0.2
+    data = TensorDict({"observation": rnd(2 * n, T, D) * 3,
+                       "next": {"observation": rnd(2 * n, T, D) * 3, "reward": rnd(2 * n, T, 1), "done": done,
+                                "terminated": done.clone()}}, batch_size=[2 * n, T])
+    values = t._state_values(data)
+    for k, r in enumerate(t.runs):
+        block = data[k * n:(k + 1) * n]
+        ref = r.gae(block.clone())
+        ours = block.clone()
+        ours.set("state_value", values[0][k])
+        ours.set(("next", "state_value"), values[1][k])
+        ours = r.advantage(ours)
+        for key in ("advantage", "value_target", "state_value"):
+            torch.testing.assert_close(ours[key], ref[key], rtol=0, atol=1e-12)
+    assert not torch.allclose(values[0][0], values[0][1])  # each run its own critic

@@ -395,7 +395,8 @@ def test_one_update_is_stable_baselines3s_ppo_update_on_the_same_rollout(tmp_pat
     norm = copy.deepcopy(t.norm)
     init = {k: copy.deepcopy(m.state_dict()) for k, m in (("actor", t.actor), ("critic", t.critic))}
     orders, scaled = [], {}
-    randperm, gae = torch.randperm, t.gae.forward
+    estimator = t.runs[0].advantage  # GAE on the critics' values of the rollout (Trainer.values)
+    randperm, gae = torch.randperm, estimator.forward
 
     def recorded_randperm(*a, **k):
         orders.append(randperm(*a, **k))
@@ -405,7 +406,7 @@ def test_one_update_is_stable_baselines3s_ppo_update_on_the_same_rollout(tmp_pat
         scaled["reward"] = td["next", "reward"].squeeze(-1).clone()
         return gae(td, *a, **k)
 
-    torch.randperm, t.gae.forward = recorded_randperm, recorded_gae
+    torch.randperm, estimator.forward = recorded_randperm, recorded_gae
     try:
         t._update(data)
     finally:

@@ -36,33 +36,17 @@ class StackedPolicy(TensorDictModuleBase):
         self.net_in_keys, self.net_out_keys = list(net.in_keys), list(net.out_keys)
         self.in_keys = list(actors[0].in_keys)
         self.out_keys = list(actors[0].out_keys)
-        self._nets = [a.module[0].module for a in actors]
-        self._run_params = [list(n.named_parameters()) for n in self._nets]
-        self._run_buffers = [[(k, b) for k, b in n.named_buffers() if b.is_floating_point()] for n in self._nets]
+        self.nets = StackedNets([a.module[0].module for a in actors], compile=compile)
+        """The K actors' networks (observation -> the distribution's parameters) as one call."""
         dist = actors[0].module[1]
         self._log_prob_key = getattr(dist, "log_prob_key", "action_log_prob")
+        head = getattr(self.nets.net, "__getitem__", None) and self.nets.net[-1]
         self._gaussian = (dist.distribution_class is IndependentNormal and not dist.distribution_kwargs
-                          and set(self.out_keys) == {"loc", "scale", "action", self._log_prob_key})
+                          and set(self.out_keys) == {"loc", "scale", "action", self._log_prob_key}
+                          and hasattr(head, "state_independent_scale"))
         """The default recipe's Gaussian: its draws are loc + scale · N(0, 1), made here for all runs in one pass."""
-        net0 = self._nets[0]
-        head = getattr(net0, "__getitem__", None) and net0[-1]
-        self._gaussian = self._gaussian and hasattr(head, "state_independent_scale")
         self._action_shape = tuple(head.state_independent_scale.shape) if self._gaussian else ()
-        nets = lambda p, *xs: torch.func.vmap(  # (K, ...) parameters, (K, n, ...) inputs -> (K, n, ...) outputs
-            lambda q, *ys: torch.func.functional_call(net0, q, ys, tie_weights=False))(p, *xs)
-        options = {"cpp_wrapper": True} if next(net0.parameters()).device.type == "cpu" else None
-        compiled = (lambda f: torch.compile(f, dynamic=False, options=options)) if compile else (lambda f: f)
-        self._run_nets = compiled(nets)
-        """The K networks as one call (compiled with `compile`: about 2 ms less per env step at K = 5 on a CPU)."""
-        self._draw = compiled(_gaussian_draw)
-
-    def _stacked(self) -> dict[str, torch.Tensor]:
-        """name -> (K, ...): every run's network parameters and floating buffers, stacked (a copy of a few kB)."""
-        out = {}
-        for per_run in (self._run_params, self._run_buffers):
-            for j, (name, _) in enumerate(per_run[0]):
-                out[name] = torch.stack([run[j][1] for run in per_run])
-        return out
+        self._draw = _compiled(_gaussian_draw, self.nets.net) if compile else _gaussian_draw
 
     def forward(self, td: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         if td is None:  # TensorDictModule's keyword call: the outputs as a tuple, in out_keys order
@@ -80,11 +64,11 @@ class StackedPolicy(TensorDictModuleBase):
                 with rng:  # the run's own action noise, (n, action_dim)
                     eps.append(torch.randn((n, *self._action_shape), dtype=x0.dtype, device=x0.device))
             out = dict(zip(("loc", "scale", "action", self._log_prob_key),
-                           self._draw(self._run_nets, self._stacked(), torch.stack(eps), *x)))
+                           self._draw(self.nets.raw, self.nets.stacked(), torch.stack(eps), *x)))
             for key in self.out_keys:
                 td.set(key, out[key].flatten(0, 1))
             return td
-        outs = self._run_nets(self._stacked(), *x)
+        outs = self.nets(*x)
         outs = outs if isinstance(outs, tuple) else (outs,)
         params = dict(zip(self.net_out_keys, outs))  # each (K, n, ...)
         dists = []
@@ -95,6 +79,42 @@ class StackedPolicy(TensorDictModuleBase):
         for key in self.out_keys:
             td.set(key, torch.cat([d.get(key) for d in dists]) if key not in params else params[key].flatten(0, 1))
         return td
+
+
+class StackedNets:
+    """K networks of one architecture (nn.Modules, their parameters and floating buffers each run's own) as one call:
+    `torch.func.vmap` over the runs of `functional_call` of the first, with every run's parameters and buffers
+    stacked. (K, rows, ...) inputs -> (K, rows, ...) outputs; with `compile`, torch.compile'd (fixed shapes; about 2 ms
+    less per env step than eager for five 2x64 actors on a CPU)."""
+
+    def __init__(self, nets: list[nn.Module], compile: bool = False):
+        self.net = nets[0]
+        self._run_params = [list(n.named_parameters()) for n in nets]
+        self._run_buffers = [[(k, b) for k, b in n.named_buffers() if b.is_floating_point()] for n in nets]
+        net = self.net
+        fn = lambda p, *xs: torch.func.vmap(lambda q, *ys: torch.func.functional_call(net, q, ys, tie_weights=False))(
+            p, *xs)
+        self.raw = fn
+        """(stacked parameters, *inputs) -> outputs, eager (to trace into another compiled function)."""
+        self.fn = _compiled(fn, net) if compile else fn
+        """The call itself: `raw`, compiled with `compile`."""
+
+    def stacked(self) -> dict[str, torch.Tensor]:
+        """name -> (K, ...): every run's network parameters and floating buffers, stacked (a copy of a few kB)."""
+        out = {}
+        for per_run in (self._run_params, self._run_buffers):
+            for j, (name, _) in enumerate(per_run[0]):
+                out[name] = torch.stack([run[j][1] for run in per_run])
+        return out
+
+    def __call__(self, *xs: torch.Tensor):
+        return self.fn(self.stacked(), *xs)
+
+
+def _compiled(fn, net: nn.Module):
+    """torch.compile(fn) for fixed shapes, as C++ on a CPU (`net`'s device)."""
+    options = {"cpp_wrapper": True} if next(net.parameters()).device.type == "cpu" else None
+    return torch.compile(fn, dynamic=False, options=options)
 
 
 def _gaussian_draw(nets, params: dict[str, torch.Tensor], eps: torch.Tensor, *x: torch.Tensor):

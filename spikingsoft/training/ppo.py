@@ -39,7 +39,7 @@ from .diverge import UpdateGuard, diverged, nonfinite_names
 from .networks import DISTRIBUTIONS, INITS, OBS_NORMS, make_actor_critic, mirror_signs
 from .reward_norm import ReturnNorm
 from .saved_runs import saved_recipe
-from .blocks import StackedPolicy
+from .blocks import StackedNets, StackedPolicy
 from .run_rng import RunRNG
 from .sgd_step import STEPS_PER_CALL, MinibatchLoss, StackedStep, stack_runs
 from .step_norm import NORM_KEY, StepObsNorm, prenormalised
@@ -253,6 +253,9 @@ class Run:
     loss: ClipPPOLoss
     minibatch_loss: MinibatchLoss
     gae: GAE
+    """TorchRL's GAE with the run's value network."""
+    advantage: GAE
+    """The same GAE on state values given in the rollout (the batch's critics as one call: Trainer.values)."""
     reward_norm: ReturnNorm | None
     flat: torch.nn.Parameter | None = None
     """(P,) the run's actor and critic parameters, a view of its row of the stacked parameters."""
@@ -323,6 +326,10 @@ class Trainer:
         logged loss outputs (K, n)."""
         self.policy = StackedPolicy([r.policy for r in self.runs], [r.rng for r in self.runs], compile=p.compile)
         """The collector's policy: run k's actor on block k of the snakes, with run k's noise."""
+        self.values = (StackedNets([r.critic.module for r in self.runs], compile=p.compile)
+                       if p.obs_norm_update == "rollout" else None)
+        """The K critics as one call, for GAE (None where the value network is not the critic itself: step-normalised
+        observations)."""
         self.iteration, self.frames = 0, 0
         """Iterations and frames of each run (the runs of a batch advance together)."""
         if resumes[0] is not None:
@@ -347,11 +354,12 @@ class Trainer:
             functional=False,  # the modules' own parameters: the same gradients, without rebuilding parameter
         )  # TensorDicts on every call (a compiled minibatch step took 1.8x as long with them)
         gae = GAE(gamma=ppo.gamma, lmbda=ppo.lmbda, value_network=value, average_gae=False)
+        advantage = GAE(gamma=ppo.gamma, lmbda=ppo.lmbda, value_network=None, average_gae=False)
         reward_norm = (ReturnNorm(self.num_envs, ppo.gamma, clip=ppo.clip_reward).to(self.task.device)
                        if ppo.reward_norm == "return" else None)
         return Run(cfg=cfg, ppo=ppo, run_dir=run_dir, seed=seed, rng=rng, actor=actor, critic=critic, norm=norm,
                    policy=policy, value=value, loss=loss, minibatch_loss=MinibatchLoss(loss, self.logged_keys),
-                   gae=gae, reward_norm=reward_norm)
+                   gae=gae, advantage=advantage, reward_norm=reward_norm)
 
     # a single run's pieces (run 0's in a batch)
     actor = property(lambda self: self.runs[0].actor)
@@ -550,7 +558,7 @@ class Trainer:
         small_ops = torch.get_num_threads()
         torch.set_num_threads(getattr(self, "_sgd_threads", small_ops))  # a batch's GAE and gradient steps share
         try:                                                                # the cores
-            columns = self._columns(blocks, stats, frames)
+            columns = self._columns(data, blocks, stats, frames)
             logged: list[torch.Tensor] = []
             self._epochs(columns, logged)
         finally:
@@ -558,10 +566,12 @@ class Trainer:
         losses = torch.cat(logged, 1)  # (K, gradient steps, logged outputs)
         return self._after_update(blocks, stats, losses)
 
-    def _columns(self, blocks: list[TensorDict], stats: list[dict], frames: int) -> tuple[torch.Tensor, ...]:
+    def _columns(self, data: TensorDict, blocks: list[TensorDict], stats: list[dict],
+                 frames: int) -> tuple[torch.Tensor, ...]:
         """Each run's rewards scaled and its advantages and value targets (GAE) on its block of the rollout, its
         learning rate set for the update that ends at `frames`, and its guard's snapshot taken; what the loss reads,
         in `loss_keys` order, each (K, frames, ...)."""
+        values = self._state_values(data) if self.values is not None else None
         columns = []
         for k, (r, b, st) in enumerate(zip(self.runs, blocks, stats)):
             train = b.exclude("episode_reward", ("next", "episode_reward"))
@@ -574,13 +584,28 @@ class Trainer:
                 scaled = reward * r.ppo.reward_scale
             train.set(("next", "reward"), scaled)
             with torch.no_grad():
-                r.gae(train)
+                if values is None:
+                    r.gae(train)
+                else:
+                    train.set("state_value", values[0][k])
+                    train.set(("next", "state_value"), values[1][k])
+                    r.advantage(train)
             flat = train.select(*self.loss_keys).reshape(-1)  # only what the loss reads: shuffling stays cheap
             columns.append(tuple(flat.get(key) for key in self.loss_keys))
             if r.ppo.lr_schedule == "linear":  # SB3's progress_remaining, counted after this rollout
                 _set_lr(r.optim, max(r.ppo.lr_min, r.ppo.lr * (1.0 - frames / r.ppo.total_frames)))
             r.guard.snapshot()
         return tuple(torch.stack(c) for c in zip(*columns))
+
+    @torch.no_grad()
+    def _state_values(self, data: TensorDict) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every run's critic on its block of the rollout `data` (K·num_envs, steps_per_env), in one call: (the state
+        values, the next states' values), each (K, num_envs, steps_per_env, 1)."""
+        K, n = self.K, self.num_envs
+        obs, nxt = data["observation"], data["next", "observation"]
+        both = torch.cat([o.unflatten(0, (K, n)).flatten(1, 2) for o in (obs, nxt)], 1)  # (K, 2·n·T, D)
+        v = self.values(both).unflatten(1, (2, n, obs.shape[1]))
+        return v[:, 0], v[:, 1]
 
     def _epochs(self, columns: tuple[torch.Tensor, ...], logged: list[torch.Tensor]) -> None:
         """`epochs` passes of every run over its own frames (columns: each (K, frames, ...)) in minibatches, in a new
