@@ -147,8 +147,10 @@ def main() -> None:
     if batched:
         rounds = interleaved(cfg, args.batch, args.warmup, args.rounds, args.env_steps)
         for i, r in enumerate(rounds):
-            print(f"  round {i + 1}: single {r['single']['fps']:.0f} frames/s, batch of {args.batch} "
-                  f"{r['batch']['fps']:.0f} frames/s, bare env {r['bare']:.0f} env steps/s", flush=True)
+            print(f"  round {i + 1}: single {r['single']['fps']:.0f} frames/s ({r['single']['collect_s']:.2f} + "
+                  f"{r['single']['update_s']:.2f} s), batch of {args.batch} {r['batch']['fps']:.0f} frames/s "
+                  f"({r['batch']['collect_s']:.2f} + {r['batch']['update_s']:.2f} s), bare env {r['bare']:.0f} env "
+                  f"steps/s", flush=True)
         tr = summary([r["single"] for r in rounds])
         print_training(label, tr, ref)
     else:
