@@ -84,8 +84,9 @@ class StackedPolicy(TensorDictModuleBase):
 class StackedNets:
     """K networks of one architecture (nn.Modules, their parameters and floating buffers each run's own) as one call:
     `torch.func.vmap` over the runs of `functional_call` of the first, with every run's parameters and buffers
-    stacked. (K, rows, ...) inputs -> (K, rows, ...) outputs; with `compile`, torch.compile'd (fixed shapes; about 2 ms
-    less per env step than eager for five 2x64 actors on a CPU)."""
+    stacked. (K, rows, ...) inputs -> (K, rows, ...) outputs; with `compile`, torch.compile'd (fixed shapes; five
+    mirrored 2x64 actors on 320 snakes: 1.7 ms a call instead of 2.9 ms eager in a collection, cProfile, 2-core AMD
+    EPYC with AVX-512)."""
 
     def __init__(self, nets: list[nn.Module], compile: bool = False):
         self.net = nets[0]

@@ -15,7 +15,9 @@ training runs at once.
   `torch.nn.utils.clip_grad_norm_` and `torch.optim.Adam` on the flat parameter (tests hold StackedStep to it).
 
 On a 2-core AMD EPYC (AVX2), 2x64 mirrored networks, minibatches of 64, one thread, compiled: 0.73 ms per step for
-one run, 2.2 ms for a step of five (0.44 ms a run-step); the single run's former compiled step, 0.60-0.86 ms.
+one run, 2.2 ms for a step of five (0.44 ms a run-step); the single run's former compiled step, 0.60-0.86 ms. On an
+AMD EPYC with AVX-512 (2 cores, 2026-12-25): 0.34-0.44 ms for one run on one thread, 0.72-0.89 ms for five on two
+(0.89-1.0 ms before the gradient was taken per parameter tensor); the machine's speed drifts within that range.
 
 Steps take minibatches as tuples of tensors in `keys` order: called, one minibatch per run (each (K, batch, ...));
 `steps`, k consecutive ones (each (K, k, batch, ...)). They return the detached loss outputs that `MinibatchLoss`
@@ -197,7 +199,9 @@ class StackedStep:
             return torch.stack(parts, 1)
 
         options = {"cpp_wrapper": True} if theta.device.type == "cpu" else None
-        self._fn = torch.compile(several, options=options) if compile else several
+        # dynamic=False: one graph per minibatch shape (training has one); automatic dynamic shapes, which dynamo turns
+        # on for a code object that met a second shape (a second Trainer in one process), fail in the vmapped loss
+        self._fn = torch.compile(several, dynamic=False, options=options) if compile else several
 
     def _loss(self, pieces: tuple[torch.Tensor, ...], buffers: dict, *tensors: torch.Tensor):
         params = {name: piece for (name, _, _), piece in zip(self._views, pieces)}
