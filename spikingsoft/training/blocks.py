@@ -95,18 +95,26 @@ class StackedNets:
         net = self.net
         fn = lambda p, *xs: torch.func.vmap(lambda q, *ys: torch.func.functional_call(net, q, ys, tie_weights=False))(
             p, *xs)
+        self._stack: dict[str, torch.Tensor] = {}
+        self._versions: tuple = ()
         self.raw = fn
         """(stacked parameters, *inputs) -> outputs, eager (to trace into another compiled function)."""
         self.fn = _compiled(fn, net) if compile else fn
         """The call itself: `raw`, compiled with `compile`."""
 
     def stacked(self) -> dict[str, torch.Tensor]:
-        """name -> (K, ...): every run's network parameters and floating buffers, stacked (a copy of a few kB)."""
-        out = {}
-        for per_run in (self._run_params, self._run_buffers):
-            for j, (name, _) in enumerate(per_run[0]):
-                out[name] = torch.stack([run[j][1] for run in per_run])
-        return out
+        """name -> (K, ...): every run's network parameters and floating buffers, stacked (a copy of a few kB),
+        stacked again only when one of them changed in place since (its version counter: the update and the
+        normalisers change them once per iteration, the collector calls the policy at every env step)."""
+        tensors = [t for per_run in (self._run_params, self._run_buffers) for run in per_run for _, t in run]
+        versions = tuple(t._version for t in tensors) + tuple(t.data_ptr() for t in tensors)
+        if versions != self._versions:
+            out = {}
+            for per_run in (self._run_params, self._run_buffers):
+                for j, (name, _) in enumerate(per_run[0]):
+                    out[name] = torch.stack([run[j][1] for run in per_run])
+            self._stack, self._versions = out, versions
+        return self._stack
 
     def __call__(self, *xs: torch.Tensor):
         return self.fn(self.stacked(), *xs)
