@@ -18,6 +18,10 @@ On a 2-core AMD EPYC (AVX2), 2x64 mirrored networks, minibatches of 64, one thre
 one run, 2.2 ms for a step of five (0.44 ms a run-step); the single run's former compiled step, 0.60-0.86 ms. On an
 AMD EPYC with AVX-512 (2 cores, 2026-12-25): 0.34-0.44 ms for one run on one thread, 0.72-0.89 ms for five on two
 (0.89-1.0 ms before the gradient was taken per parameter tensor); the machine's speed drifts within that range.
+Where a step of five goes there (inductor's kernel profile, 2026-12-25): the 13 batched matrix products about 45%,
+the elementwise kernels about 35%, dynamo's guards and the call wrappers the rest; the two Adam kernels took 167 and
+163 us a call while Adam's bias corrections were computed inside their (K, P) loops (a scalar pow per 16 elements),
+71-76 us since `several` computes them once per call.
 
 Steps take minibatches as tuples of tensors in `keys` order: called, one minibatch per run (each (K, batch, ...));
 `steps`, k consecutive ones (each (K, k, batch, ...)). They return the detached loss outputs that `MinibatchLoss`
@@ -155,7 +159,7 @@ class StackedStep:
         fused = bool(g0.get("fused"))
         self.step_t = torch.zeros(self.K, dtype=torch.float32, device=theta.device if fused else "cpu")
         """(K,) Adam's step counts; with exp_avg and exp_avg_sq (K, P), the rows of each run's Adam state."""
-        self._lr = torch.zeros(self.K, dtype=theta.dtype, device=theta.device)
+        self._lr = torch.zeros(self.K, dtype=torch.float64, device=theta.device)
         self._lrs: list[float] = []  # the learning rates in _lr
         self._per_run: list[list[torch.Tensor]] | None = None  # each buffer name's K tensors
         self._versions: tuple = ()
@@ -164,7 +168,7 @@ class StackedStep:
         eps, max_norm = float(g0["eps"]), float(max_grad_norm)
         self.bind()
 
-        def one(theta, exp_avg, exp_avg_sq, step_t, lr, buffers, tensors):
+        def one(theta, exp_avg, exp_avg_sq, step_size, bias2_sqrt, buffers, tensors):
             # the gradient of each parameter tensor, joined into one flat vector (one copy per piece): the gradient
             # of theta itself would be a sum of every piece's slice_backward, which inductor fuses into each kernel
             # that reads it as a cascade of masked loads per element
@@ -173,30 +177,36 @@ class StackedStep:
             grad = torch.cat([g.reshape(-1) for g in grads])
             # torch.nn.utils.clip_grad_norm_, on this run's gradient
             grad = grad * torch.clamp(max_norm / (torch.linalg.vector_norm(grad) + 1e-6), max=1.0)
-            # torch.optim.Adam (_single_tensor_adam, no amsgrad, no weight decay)
-            step_t = step_t + 1
+            # torch.optim.Adam (no amsgrad, no weight decay), its step size and bias correction given (`several`)
             exp_avg = torch.lerp(exp_avg, grad, 1 - beta1)
             exp_avg_sq = exp_avg_sq * beta2 + grad * grad * (1 - beta2)
-            bias1 = 1 - beta1 ** step_t.to(theta.dtype)
-            bias2 = 1 - beta2 ** step_t.to(theta.dtype)
-            denom = exp_avg_sq.sqrt() / bias2.sqrt() + eps
-            theta = theta - lr / bias1 * exp_avg / denom
-            return theta, exp_avg, exp_avg_sq, step_t, parts
+            denom = exp_avg_sq.sqrt() / bias2_sqrt + eps
+            theta = theta - step_size * exp_avg / denom
+            return theta, exp_avg, exp_avg_sq, parts
 
         stepped = torch.func.vmap(one)
 
         def several(theta, exp_avg, exp_avg_sq, step_t, lr, buffers, *tensors):
             k = tensors[0].shape[1]
+            # Adam's step numbers of the k steps and, in double precision as torch's Adam has them, each run's step
+            # size lr / (1 - beta1^t) and sqrt(1 - beta2^t), (K, k): returned, so that inductor computes them once
+            # into a buffer; otherwise it inlines them into the (K, P) update loop, a pow per vector of 16 elements
+            # (130 -> 50 us an Adam step of five runs, about half of the stacked step's elementwise time)
+            t = step_t.to(device=theta.device, dtype=torch.float64)[:, None] + torch.arange(
+                1, k + 1, dtype=torch.float64, device=theta.device)
+            step_size = (lr.to(torch.float64)[:, None] / (1 - beta1 ** t)).to(theta.dtype)
+            bias2_sqrt = (1 - beta2 ** t).sqrt().to(theta.dtype)
             parts = []
-            th, m, v, st = theta, exp_avg, exp_avg_sq, step_t.to(theta.device)
+            th, m, v = theta, exp_avg, exp_avg_sq
             for j in range(k):
-                th, m, v, st, p = stepped(th, m, v, st, lr, buffers, tuple(t[:, j] for t in tensors))
+                th, m, v, p = stepped(th, m, v, step_size[:, j], bias2_sqrt[:, j], buffers,
+                                      tuple(t_[:, j] for t_ in tensors))
                 parts.append(p)
             theta.copy_(th)
             exp_avg.copy_(m)
             exp_avg_sq.copy_(v)
-            step_t.copy_(st)
-            return torch.stack(parts, 1)
+            step_t.copy_(t[:, -1].to(step_t.dtype))
+            return torch.stack(parts, 1), step_size, bias2_sqrt
 
         options = {"cpp_wrapper": True} if theta.device.type == "cpu" else None
         # dynamic=False: one graph per minibatch shape (training has one); automatic dynamic shapes, which dynamo turns
@@ -237,7 +247,7 @@ class StackedStep:
             self._lrs = lrs
         buffers = self._stacked_buffers()
         with torch.no_grad():
-            return self._fn(self.theta, self.exp_avg, self.exp_avg_sq, self.step_t, self._lr, buffers, *tensors)
+            return self._fn(self.theta, self.exp_avg, self.exp_avg_sq, self.step_t, self._lr, buffers, *tensors)[0]
 
     def _stacked_buffers(self) -> dict[str, torch.Tensor]:
         """name -> (K, ...) the runs' buffers: normaliser statistics, clip range, loss coefficients, mirror signs;
