@@ -215,6 +215,21 @@ def test_the_batchs_policy_draws_each_runs_actions_as_its_own_actor_would(tmp_pa
     assert not torch.allclose(action, loc)  # drawn, not the mean
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         assert torch.equal(t.policy(observation=obs)[2], loc)
+    # after a gradient step, with no normaliser statistics changed, the policy acts with the new parameters (their
+    # stack is kept between env steps; a write into the trainer's stacked parameters renews it)
+    g = torch.Generator().manual_seed(4)
+    t.sgd_step.steps(torch.randn(2, 2, 8, 23, generator=g), torch.randn(2, 2, 8, 6, generator=g),
+                     torch.randn(2, 2, 8, generator=g) - 8, torch.randn(2, 2, 8, 1, generator=g),
+                     torch.randn(2, 2, 8, 1, generator=g))
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        stepped = t.policy(observation=obs)[0]
+        own = torch.cat([r.actor(observation=obs[4 * k:4 * k + 4])[0] for k, r in enumerate(t.runs)])
+        assert not torch.allclose(stepped, loc)
+        torch.testing.assert_close(stepped, own, rtol=1e-6, atol=1e-6)
+        values = t.values(obs.unflatten(0, (2, 4)))
+        torch.testing.assert_close(values.flatten(0, 1), torch.cat(
+            [r.critic(observation=obs[4 * k:4 * k + 4]) for k, r in enumerate(t.runs)]),
+            rtol=1e-6, atol=1e-6)
 
 
 def test_the_compiled_policy_draws_what_the_eager_one_draws(tmp_path):

@@ -26,7 +26,8 @@ class StackedPolicy(TensorDictModuleBase):
     rows [k·n, (k+1)·n) of the input's first dimension; their outputs written into the input TensorDict, in row
     order. Also callable with keyword tensors, as a TensorDictModule is (`policy(observation=obs)`)."""
 
-    def __init__(self, actors: list[ProbabilisticTensorDictSequential], rngs: list[RunRNG], compile: bool = False):
+    def __init__(self, actors: list[ProbabilisticTensorDictSequential], rngs: list[RunRNG], compile: bool = False,
+                 watch: tuple[torch.Tensor, ...] = ()):
         super().__init__()
         if len(actors) != len(rngs) or not actors:
             raise ValueError("StackedPolicy needs one RNG per actor")
@@ -36,8 +37,8 @@ class StackedPolicy(TensorDictModuleBase):
         self.net_in_keys, self.net_out_keys = list(net.in_keys), list(net.out_keys)
         self.in_keys = list(actors[0].in_keys)
         self.out_keys = list(actors[0].out_keys)
-        self.nets = StackedNets([a.module[0].module for a in actors], compile=compile)
-        """The K actors' networks (observation -> the distribution's parameters) as one call."""
+        self.nets = StackedNets([a.module[0].module for a in actors], compile=compile, watch=watch)
+        """The K actors' networks (observation -> the distribution's parameters) as one call (`watch`: there)."""
         dist = actors[0].module[1]
         self._log_prob_key = getattr(dist, "log_prob_key", "action_log_prob")
         head = getattr(self.nets.net, "__getitem__", None) and self.nets.net[-1]
@@ -86,12 +87,15 @@ class StackedNets:
     `torch.func.vmap` over the runs of `functional_call` of the first, with every run's parameters and buffers
     stacked. (K, rows, ...) inputs -> (K, rows, ...) outputs; with `compile`, torch.compile'd (fixed shapes; five
     mirrored 2x64 actors on 320 snakes: 1.7 ms a call instead of 2.9 ms eager in a collection, cProfile, 2-core AMD
-    EPYC with AVX-512)."""
+    EPYC with AVX-512). `watch`: tensors the parameters are views of (the trainer's stacked parameters): a parameter
+    whose `.data` was made a view of another tensor keeps its own version counter, so an in-place write through
+    that tensor (a gradient step) shows only in the watched tensor's."""
 
-    def __init__(self, nets: list[nn.Module], compile: bool = False):
+    def __init__(self, nets: list[nn.Module], compile: bool = False, watch: tuple[torch.Tensor, ...] = ()):
         self.net = nets[0]
         self._run_params = [list(n.named_parameters()) for n in nets]
         self._run_buffers = [[(k, b) for k, b in n.named_buffers() if b.is_floating_point()] for n in nets]
+        self._watch = tuple(watch)
         net = self.net
         fn = lambda p, *xs: torch.func.vmap(lambda q, *ys: torch.func.functional_call(net, q, ys, tie_weights=False))(
             p, *xs)
@@ -104,10 +108,12 @@ class StackedNets:
 
     def stacked(self) -> dict[str, torch.Tensor]:
         """name -> (K, ...): every run's network parameters and floating buffers, stacked (a copy of a few kB),
-        stacked again only when one of them changed in place since (its version counter: the update and the
-        normalisers change them once per iteration, the collector calls the policy at every env step)."""
+        stacked again only when one of them or a watched tensor changed in place since (their version counters: the
+        update and the normalisers change them once per iteration, the collector calls the policy at every env
+        step) or was replaced."""
         tensors = [t for per_run in (self._run_params, self._run_buffers) for run in per_run for _, t in run]
-        versions = tuple(t._version for t in tensors) + tuple(t.data_ptr() for t in tensors)
+        versions = (tuple(t._version for t in (*tensors, *self._watch))
+                    + tuple(t.data_ptr() for t in (*tensors, *self._watch)))
         if versions != self._versions:
             out = {}
             for per_run in (self._run_params, self._run_buffers):

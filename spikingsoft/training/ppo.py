@@ -324,9 +324,11 @@ class Trainer:
                                     [r.optim for r in self.runs], p.max_grad_norm, self.loss_keys, compile=p.compile)
         """One gradient step of every run on its own minibatch, (K, batch, ...) tensors in `loss_keys` order -> the
         logged loss outputs (K, n)."""
-        self.policy = StackedPolicy([r.policy for r in self.runs], [r.rng for r in self.runs], compile=p.compile)
-        """The collector's policy: run k's actor on block k of the snakes, with run k's noise."""
-        self.values = (StackedNets([r.critic.module for r in self.runs], compile=p.compile)
+        self.policy = StackedPolicy([r.policy for r in self.runs], [r.rng for r in self.runs], compile=p.compile,
+                                    watch=(self.theta,))
+        """The collector's policy: run k's actor on block k of the snakes, with run k's noise; its parameters are
+        stacked again after every write into theta (a gradient step, the update guard's restore)."""
+        self.values = (StackedNets([r.critic.module for r in self.runs], compile=p.compile, watch=(self.theta,))
                        if p.obs_norm_update == "rollout" else None)
         """The K critics as one call, for GAE (None where the value network is not the critic itself: step-normalised
         observations)."""
