@@ -30,9 +30,12 @@ logs, (K, n) for one step and (K, k, n) for k.
 
 from __future__ import annotations
 
+from typing import Callable
+
 import torch
 from tensordict import TensorDict
 from torch import nn
+from torch.fx.experimental.proxy_tensor import make_fx
 from torchrl.objectives import ClipPPOLoss
 
 STEPS_PER_CALL = 2
@@ -208,10 +211,11 @@ class StackedStep:
             step_t.copy_(t[:, -1].to(step_t.dtype))
             return torch.stack(parts, 1), step_size, bias2_sqrt
 
-        options = {"cpp_wrapper": True} if theta.device.type == "cpu" else None
-        # dynamic=False: one graph per minibatch shape (training has one); automatic dynamic shapes, which dynamo turns
-        # on for a code object that met a second shape (a second Trainer in one process), fail in the vmapped loss
-        self._fn = torch.compile(several, dynamic=False, options=options) if compile else several
+        self._several = several
+        self._compile = compile
+        self._options = {"cpp_wrapper": True} if theta.device.type == "cpu" else None
+        self._graphs: dict[tuple, Callable] = {}
+        """The compiled graphs, one per input signature (the minibatches' shapes; training has one or two)."""
 
     def _loss(self, pieces: tuple[torch.Tensor, ...], buffers: dict, *tensors: torch.Tensor):
         params = {name: piece for (name, _, _), piece in zip(self._views, pieces)}
@@ -247,7 +251,30 @@ class StackedStep:
             self._lrs = lrs
         buffers = self._stacked_buffers()
         with torch.no_grad():
-            return self._fn(self.theta, self.exp_avg, self.exp_avg_sq, self.step_t, self._lr, buffers, *tensors)[0]
+            if not self._compile:
+                return self._several(self.theta, self.exp_avg, self.exp_avg_sq, self.step_t, self._lr, buffers,
+                                     *tensors)[0]
+            key = tuple((t.shape, t.stride(), t.dtype, t.device) for t in tensors)  # the rest is its own, alike
+            graph = self._graphs.get(key)
+            flat = (self.theta, self.exp_avg, self.exp_avg_sq, self.step_t, self._lr, *buffers.values(), *tensors)
+            if graph is None:
+                graph = self._graphs[key] = self._compiled(flat, list(buffers))
+            return graph(*flat)[0]
+
+    def _compiled(self, flat: tuple[torch.Tensor, ...], names: list[str]) -> Callable:
+        """`several` on inputs like `flat` (theta, exp_avg, exp_avg_sq, step_t, lr, the buffers named `names`, the
+        minibatch tensors), traced into one aten graph by make_fx and compiled by inductor: called without dynamo,
+        so without its per-call frame evaluation and guards on the loss module's ~2,000 attributes (0.3 ms a call
+        of two steps). The graph is this StackedStep's alone: `_run` hands it its own state and buffers and
+        minibatches of the traced shapes (one graph per signature), and the trace must read no tensor but its
+        inputs (a module's tensor read that is not an input would be frozen into the graph)."""
+        n = len(names)
+        fn = lambda *xs: self._several(*xs[:5], dict(zip(names, xs[5:5 + n])), *xs[5 + n:])
+        gm = make_fx(fn, tracing_mode="fake")(*flat)
+        frozen = [node.target for node in gm.graph.nodes if node.op == "get_attr"]
+        if frozen:
+            raise RuntimeError(f"StackedStep: the traced gradient step reads tensors that are not its inputs ({frozen})")
+        return torch._inductor.compile(gm, [x.clone() for x in flat], options=self._options)
 
     def _stacked_buffers(self) -> dict[str, torch.Tensor]:
         """name -> (K, ...) the runs' buffers: normaliser statistics, clip range, loss coefficients, mirror signs;
