@@ -41,6 +41,6 @@ ppo:
   obs_norm: diag           # running mean/std per feature, clipped to +-10
   obs_norm_update: rollout # its statistics learn after each update; step: at every env step, as SB3's VecNormalize
   update_threads: 1        # the PPO update's torch threads (64-sample minibatches gain nothing from more)
-  compile: true            # torch.compile the gradient steps (two minibatches per call: loss, gradient, clip, Adam) and the policy (~30 s at the start)
+  compile: true            # compile the gradient steps (two minibatches per call: loss, gradient, clip, Adam; inductor) and the policy (~30 s at the start)
   checkpoint_every: 20     # iterations
   snapshots: [1000000, 3000000, 5000000, 7000000]

@@ -9,8 +9,9 @@ training runs at once.
   gradient norm) and torch's Adam update written out, on each run's own moments and learning rate. Nothing is
   shared between runs but the arithmetic; a single run is K = 1. The moments are the rows of (K, P) tensors that are
   also the state of each run's own `torch.optim.Adam`, so checkpoints and resumes see a plain Adam per run. With
-  `compile`, `torch.compile` makes `STEPS_PER_CALL` consecutive steps one graph (about 30 s of compiling at the
-  start); without, the same function runs eagerly (slow: for tests).
+  `compile`, `STEPS_PER_CALL` consecutive steps are traced by `make_fx` into one aten graph and compiled by
+  inductor (`torch._inductor.compile`, about 20 s at the start), which is then called directly, without dynamo's
+  per-call frame evaluation and guards; without, the same function runs eagerly (slow: for tests).
 - `EagerStep`: the reference, one run as PyTorch runs it: the loss module's forward, `backward()`,
   `torch.nn.utils.clip_grad_norm_` and `torch.optim.Adam` on the flat parameter (tests hold StackedStep to it).
 
@@ -18,10 +19,12 @@ On a 2-core AMD EPYC (AVX2), 2x64 mirrored networks, minibatches of 64, one thre
 one run, 2.2 ms for a step of five (0.44 ms a run-step); the single run's former compiled step, 0.60-0.86 ms. On an
 AMD EPYC with AVX-512 (2 cores, 2026-12-25): 0.34-0.44 ms for one run on one thread, 0.72-0.89 ms for five on two
 (0.89-1.0 ms before the gradient was taken per parameter tensor); the machine's speed drifts within that range.
-Where a step of five goes there (inductor's kernel profile, 2026-12-25): the 13 batched matrix products about 45%,
-the elementwise kernels about 35%, dynamo's guards and the call wrappers the rest; the two Adam kernels took 167 and
-163 us a call while Adam's bias corrections were computed inside their (K, P) loops (a scalar pow per 16 elements),
-71-76 us since `several` computes them once per call.
+Where a step of five went there under torch.compile (inductor's kernel profile, 2026-12-25): the 13 batched matrix
+products about 45%, the elementwise kernels about 35%, dynamo's cache lookup (~2,000 guards, most on the loss
+module's attributes) and the call wrappers the rest; the two Adam kernels took 167 and 163 us a call while Adam's
+bias corrections were computed inside their (K, P) loops (a scalar pow per 16 elements), 71-76 us since `several`
+computes them once per call. Both changes, paired and interleaved against the step before them: 0.95 -> 0.73 ms per
+step of five on two threads, 0.31 -> 0.23 ms for one run on one thread.
 
 Steps take minibatches as tuples of tensors in `keys` order: called, one minibatch per run (each (K, batch, ...));
 `steps`, k consecutive ones (each (K, k, batch, ...)). They return the detached loss outputs that `MinibatchLoss`
