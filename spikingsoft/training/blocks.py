@@ -19,6 +19,7 @@ from torch import nn
 from torchrl.modules import IndependentNormal
 
 from .run_rng import RunRNG
+from .stacked import RunStack
 
 
 class StackedPolicy(TensorDictModuleBase):
@@ -87,40 +88,23 @@ class StackedNets:
     `torch.func.vmap` over the runs of `functional_call` of the first, with every run's parameters and buffers
     stacked. (K, rows, ...) inputs -> (K, rows, ...) outputs; with `compile`, torch.compile'd (fixed shapes; five
     mirrored 2x64 actors on 320 snakes: 1.7 ms a call instead of 2.9 ms eager in a collection, cProfile, 2-core AMD
-    EPYC with AVX-512). `watch`: tensors the parameters are views of (the trainer's stacked parameters): a parameter
-    whose `.data` was made a view of another tensor keeps its own version counter, so an in-place write through
-    that tensor (a gradient step) shows only in the watched tensor's."""
+    EPYC with AVX-512). `watch`: tensors the parameters are views of (the trainer's stacked parameters), whose
+    in-place writes (a gradient step) renew the stack too (`stacked.RunStack`)."""
 
     def __init__(self, nets: list[nn.Module], compile: bool = False, watch: tuple[torch.Tensor, ...] = ()):
         self.net = nets[0]
-        self._run_params = [list(n.named_parameters()) for n in nets]
-        self._run_buffers = [[(k, b) for k, b in n.named_buffers() if b.is_floating_point()] for n in nets]
-        self._watch = tuple(watch)
+        named = [list(n.named_parameters()) + [(k, b) for k, b in n.named_buffers() if b.is_floating_point()]
+                 for n in nets]
+        self.stacked = RunStack({name: [run[j][1] for run in named] for j, (name, _) in enumerate(named[0])}, watch)
+        """() -> name -> (K, ...): every run's network parameters and floating buffers, stacked (a copy of a few
+        kB), again only after one of them or a watched tensor changed (`stacked.RunStack`)."""
         net = self.net
         fn = lambda p, *xs: torch.func.vmap(lambda q, *ys: torch.func.functional_call(net, q, ys, tie_weights=False))(
             p, *xs)
-        self._stack: dict[str, torch.Tensor] = {}
-        self._versions: tuple = ()
         self.raw = fn
         """(stacked parameters, *inputs) -> outputs, eager (to trace into another compiled function)."""
         self.fn = _compiled(fn, net) if compile else fn
         """The call itself: `raw`, compiled with `compile`."""
-
-    def stacked(self) -> dict[str, torch.Tensor]:
-        """name -> (K, ...): every run's network parameters and floating buffers, stacked (a copy of a few kB),
-        stacked again only when one of them or a watched tensor changed in place since (their version counters: the
-        update and the normalisers change them once per iteration, the collector calls the policy at every env
-        step) or was replaced."""
-        tensors = [t for per_run in (self._run_params, self._run_buffers) for run in per_run for _, t in run]
-        versions = (tuple(t._version for t in (*tensors, *self._watch))
-                    + tuple(t.data_ptr() for t in (*tensors, *self._watch)))
-        if versions != self._versions:
-            out = {}
-            for per_run in (self._run_params, self._run_buffers):
-                for j, (name, _) in enumerate(per_run[0]):
-                    out[name] = torch.stack([run[j][1] for run in per_run])
-            self._stack, self._versions = out, versions
-        return self._stack
 
     def __call__(self, *xs: torch.Tensor):
         return self.fn(self.stacked(), *xs)

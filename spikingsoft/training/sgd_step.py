@@ -41,6 +41,8 @@ from torch import nn
 from torch.fx.experimental.proxy_tensor import make_fx
 from torchrl.objectives import ClipPPOLoss
 
+from .stacked import RunStack
+
 STEPS_PER_CALL = 2
 """Gradient steps one compiled call makes (StackedStep)."""
 
@@ -167,9 +169,7 @@ class StackedStep:
         """(K,) Adam's step counts; with exp_avg and exp_avg_sq (K, P), the rows of each run's Adam state."""
         self._lr = torch.zeros(self.K, dtype=torch.float64, device=theta.device)
         self._lrs: list[float] = []  # the learning rates in _lr
-        self._per_run: list[list[torch.Tensor]] | None = None  # each buffer name's K tensors
-        self._versions: tuple = ()
-        self._stacked: dict[str, torch.Tensor] = {}
+        self._buffers: RunStack | None = None  # the runs' buffers, stacked (`_stacked_buffers`)
         beta1, beta2 = g0["betas"]
         eps, max_norm = float(g0["eps"]), float(max_grad_norm)
         self.bind()
@@ -281,16 +281,12 @@ class StackedStep:
 
     def _stacked_buffers(self) -> dict[str, torch.Tensor]:
         """name -> (K, ...) the runs' buffers: normaliser statistics, clip range, loss coefficients, mirror signs;
-        stacked again only when one of them changed in place since (its version counter: the normaliser learns once
-        per iteration, not between gradient steps)."""
-        if self._per_run is None:
+        stacked again only when one of them changed (`stacked.RunStack`: the normaliser learns once per iteration,
+        not between gradient steps)."""
+        if self._buffers is None:  # the modules' buffers as they stand at the first step
             per_run = [dict(loss.named_buffers()) for loss in self.losses]
-            self._per_run = [[run[name] for run in per_run] for name in self._buffer_names]
-        versions = tuple(b._version for bs in self._per_run for b in bs)
-        if versions != self._versions:
-            self._stacked = {name: torch.stack(bs) for name, bs in zip(self._buffer_names, self._per_run)}
-            self._versions = versions
-        return self._stacked
+            self._buffers = RunStack({name: [run[name] for run in per_run] for name in self._buffer_names})
+        return self._buffers()
 
     def __call__(self, *tensors: torch.Tensor) -> torch.Tensor:
         """One step of every run, each on its own minibatch (each tensor (K, batch, ...)) -> (K, n) logged outputs."""
